@@ -1,0 +1,64 @@
+"""AHU power and energy (paper Eqs. 2, 8 and 10).
+
+P = rho sigma V (u - T_cu)/eta_h + rho sigma V (T_mx - T_cu)/eta_c + k_f V^2 + Q_he sum S_he
+
+with V the total supply flow [m^3/s], u the supply temperature [degC], T_mx the mixed-air
+temperature r T_return + (1 - r) T_ex, and T_cu = min(u, T_mx) the cooling-coil leaving
+temperature (the cheapest admissible choice: the air is either only heated from T_mx to u or
+only cooled from T_mx to u). The paper prints V eta (u - T_cu); DESIGN.md §2 fixes the
+physically consistent form with rho sigma and division by the efficiency. The SPOT fan's power is
+negligible and not counted ([1] §3.4).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from thermalsim.physics.params import PhysicalParams
+
+
+def mixed_air_temperature(t_return_c: ArrayLike, t_out_c: ArrayLike, recirc_fraction: ArrayLike) -> np.ndarray:
+    """Mixed-air temperature T_mx = r T_return + (1 - r) T_ex [degC]."""
+    r = np.asarray(recirc_fraction, dtype=float)
+    return r * np.asarray(t_return_c, dtype=float) + (1.0 - r) * np.asarray(t_out_c, dtype=float)
+
+
+@dataclass(frozen=True)
+class AhuPower:
+    """Power breakdown of one step [kW] and the coil temperatures [degC]."""
+
+    heating_kw: float
+    cooling_kw: float
+    fan_kw: float
+    spot_heater_kw: float
+    t_mixed_c: float
+    t_coil_c: float
+
+    @property
+    def total_kw(self) -> float:
+        return self.heating_kw + self.cooling_kw + self.fan_kw + self.spot_heater_kw
+
+
+def ahu_power(
+    *, total_flow_m3_s: float, supply_temp_c: float, t_mixed_c: float, heater_duty_sum: float,
+    params: PhysicalParams,
+) -> AhuPower:
+    """AHU (+ SPOT heater) power of one step, Eq. 8 in [1] (Eq. 2 when heater_duty_sum = 0)."""
+    v = float(total_flow_m3_s)
+    t_cu = min(float(supply_temp_c), float(t_mixed_c))
+    g = params.rho_sigma_kj_m3_k * v
+    return AhuPower(
+        heating_kw=g * (supply_temp_c - t_cu) / params.eta_heating,
+        cooling_kw=g * (t_mixed_c - t_cu) / params.eta_cooling,
+        fan_kw=params.k_fan_kw_s2_m6 * v * v,
+        spot_heater_kw=params.q_he_kw * float(heater_duty_sum),
+        t_mixed_c=float(t_mixed_c),
+        t_coil_c=t_cu,
+    )
+
+
+def energy_kwh(power_kw: ArrayLike, tau_s: float) -> float:
+    """Energy E = sum_t P(t) tau / 3600 [kWh], Eq. 10 in [1]; power_kw holds one value per step."""
+    return float(np.sum(np.asarray(power_kw, dtype=float)) * tau_s / 3600.0)

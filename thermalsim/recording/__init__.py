@@ -1,0 +1,1 @@
+"""MCAP recording: writer (logger), reader (analyser) and the RunData arrays."""
