@@ -1,1 +1,1 @@
-X=1
+"""Plant service: the building thermal model (paper Eqs. 1, 4-8) stepping every 30 s."""

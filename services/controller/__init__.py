@@ -1,0 +1,1 @@
+"""Central controller service: schedule, reactive, MPC-NS, MPC-SA behind one plug-in interface."""

@@ -1,0 +1,1 @@
+"""Coordinator (clock): router-mode Zenoh session, lockstep ticks, liveliness of all services."""

@@ -1,0 +1,1 @@
+"""Logger service: records every topic of the run to MCAP."""

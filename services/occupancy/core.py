@@ -1,0 +1,75 @@
+"""Occupancy core: actual occupancy (every tick) and the MPC's predicted occupancy (every
+decision period) for each room.
+
+Real weekday strings of the pool are assigned to the rooms deterministically from the
+scenario seed; the prediction is the actual string at 0 % error, else the paper's erroneous
+string at ``error_pct`` (pattern ``pattern`` of 15), picked from the error matrix
+(thermalsim.occupancy.injector). The forecast uses the paper's 10-minute rule: an interval
+is unoccupied only if all its 30-s samples are. Every pick is logged with its achieved error.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from thermalsim.occupancy.injector import OccupancyInjector, build_assignment
+from thermalsim.occupancy.pool import OccupancyPool, build_default_pool
+from thermalsim.protocols import OccupancyActual, OccupancyForecast
+from thermalsim.runtime.core import Outbound, ServiceCore
+from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
+
+log = logging.getLogger(__name__)
+
+CACHE_DIR = Path.home() / ".cache" / "thermalsim"
+
+
+def scenario_pool(sc: Scenario) -> OccupancyPool:
+    """The pool a scenario draws from (real strings of the source + calibrated generated ones)."""
+    if sc.occupancy_source in ("uci", "arup", "default"):
+        return build_default_pool(n_generated_per_source=sc.occupancy_pool_generated // 2, cache_dir=CACHE_DIR)
+    from thermalsim.occupancy.datasets import load_generic_csv
+    from thermalsim.occupancy.pool import select_days
+
+    days = select_days(load_generic_csv(sc.occupancy_source), min_occupied_fraction=1e-9).kept
+    if not days:
+        raise ValueError(f"{sc.occupancy_source}: no usable weekday with occupancy")
+    return OccupancyPool.from_days(days, cache_dir=CACHE_DIR)
+
+
+class OccupancyCore(ServiceCore):
+    name = "occupancy"
+    role = "occupancy"
+    subscriptions = ()
+
+    def __init__(self, scenario: Scenario, run_id: str):
+        super().__init__()
+        self.sc = scenario
+        self.run_id = run_id
+        self.rooms = scenario.rooms
+        pool = scenario_pool(scenario)
+        n_days = scenario.days + scenario.warmup_days
+        self.assignment = build_assignment(
+            pool, list(self.rooms), n_days, scenario.occupancy_error_pct, scenario.occupancy_pattern, scenario.seed,
+            source=scenario.occupancy_source, tolerance_pct=scenario.occupancy_tolerance_pct,
+        )
+        self.injector = OccupancyInjector(self.assignment.actual, self.assignment.predicted)
+        for pick in self.assignment.picks:
+            log.info("occupancy pick: %s", pick)
+        self.horizon = scenario.horizon_steps
+        self.period = scenario.decision_period_ticks
+
+    def release(self, tick: int) -> list[Outbound]:
+        hdr = dict(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name)
+        actual = self.injector.actual_at(tick)
+        out: list[Outbound] = [("occupancy/actual", OccupancyActual(
+            **hdr, room_ids=self.rooms, occupied=tuple(int(actual[r]) for r in self.rooms)))]
+        if tick % self.period == 0:
+            fc = self.injector.forecast_at(tick, self.horizon, step_ticks=self.period)
+            out.append(("occupancy/forecast", OccupancyForecast(
+                **hdr, step_s=self.period * TICK_S, room_ids=self.rooms,
+                occupied=tuple(tuple(int(x) for x in fc[r]) for r in self.rooms),
+                error_pct=float(self.sc.occupancy_error_pct),
+                pattern=-1 if self.sc.occupancy_error_pct == 0 else int(self.sc.occupancy_pattern))))
+        return out

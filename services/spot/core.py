@@ -1,0 +1,82 @@
+"""SPOT agent core: reacts every 30 s to its room's ACTUAL occupancy and measured state.
+
+Rule (documented in docs/spot.md; the paper gives none beyond "reacts to occupancy"):
+
+* room empty -> off.
+* fan (summer): if the still-air PMV exceeds the upper bound minus a margin, choose the
+  smallest air speed whose cooling effect P2 v - P3 v^2 brings PMV to that target (exact
+  inverse on the monotone branch, v <= P2/(2 P3) ~ 1.21 m/s); else off.
+* heater (winter): duty = clip(S_ss + K_p (T_set - T_oc), 0, 1), where T_set is the lower band
+  edge plus a margin and S_ss = (alpha_in (T_set - T_un) - Q_oc) / Q_he is the duty whose
+  steady occupied-region offset (Eq. 5 at rest) reaches T_set; K_p = 0.5 per K adds a boost
+  while T_oc is below target (the heater acts through C_oc/alpha_in ~ 23 min).
+
+Margins: 0.25 K (the PMV equivalent P1 * 0.25 for the fan) so the device does not ride the edge.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from thermalsim.physics.comfort import FAN_MAX_USEFUL_M_S, P1, fan_speed_for_effect, linear_pmv
+from thermalsim.protocols import SpotCommand
+from thermalsim.runtime.core import Outbound, ServiceCore
+from thermalsim.scenario import TICK_S, Scenario
+
+SPOT_MARGIN_K = 0.25
+HEATER_GAIN_PER_K = 0.5
+
+
+def fan_speed(t_oc_c: float, pmv_high: float, margin_k: float = SPOT_MARGIN_K) -> float:
+    """Fan air speed [m/s] that brings the linear PMV (Eq. 11) down to pmv_high - P1*margin."""
+    pmv0 = float(linear_pmv(t_oc_c, 0.0))
+    target = pmv_high - P1 * margin_k
+    if pmv0 <= target:
+        return 0.0
+    return float(min(fan_speed_for_effect(pmv0 - target), FAN_MAX_USEFUL_M_S))
+
+
+def heater_duty(t_oc_c: float, t_un_c: float, t_low_c: float, *, alpha_in_kw_k: float, q_oc_kw: float,
+                q_he_kw: float, margin_k: float = SPOT_MARGIN_K, gain_per_k: float = HEATER_GAIN_PER_K) -> float:
+    """Heater duty [0..1] for an occupied room (see module docstring)."""
+    t_set = t_low_c + margin_k
+    s_ss = (alpha_in_kw_k * (t_set - t_un_c) - q_oc_kw) / q_he_kw
+    return float(np.clip(s_ss + gain_per_k * (t_set - t_oc_c), 0.0, 1.0))
+
+
+class SpotCore(ServiceCore):
+    role = "spot"
+
+    def __init__(self, scenario: Scenario, run_id: str, room_id: str):
+        super().__init__()
+        if room_id not in scenario.rooms:
+            raise ValueError(f"room {room_id!r} is not in building {scenario.building.name} ({scenario.rooms})")
+        self.sc = scenario
+        self.run_id = run_id
+        self.room_id = room_id
+        self.index = scenario.rooms.index(room_id)
+        self.name = f"spot-{room_id}"
+        self.params = scenario.building.room_params[self.index]
+        self.band = scenario.comfort_band
+        self.mode = scenario.spot_mode
+        self.subscriptions = ("plant/rooms", "occupancy/actual")
+
+    def required(self, tick: int) -> list[str]:
+        return ["plant/rooms", "occupancy/actual"]
+
+    def step(self, tick: int) -> list[Outbound]:
+        rooms = self.inbox.get("plant/rooms", tick)
+        occ = self.inbox.get("occupancy/actual", tick)
+        i = self.index
+        occupied = bool(occ.occupied[i])
+        fan, duty, mode = 0.0, 0.0, "off"
+        if occupied and self.mode == "fan":
+            fan = fan_speed(rooms.t_oc_c[i], self.band.pmv_high)
+            mode = "fan" if fan > 0 else "off"
+        elif occupied and self.mode == "heater":
+            p = self.params
+            duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self.band.t_low_c, alpha_in_kw_k=p.alpha_in_kw_k,
+                               q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw)
+            mode = "heater" if duty > 0 else "off"
+        msg = SpotCommand(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+                          room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
+        return [(f"spot/{self.room_id}/command", msg)]

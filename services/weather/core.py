@@ -1,0 +1,58 @@
+"""Weather core: actual outdoor temperature every tick, forecast every decision period.
+
+Actual: hourly observations linearly interpolated to each tick start (thermalsim.weather).
+Forecast (every ``decision_period_ticks``): the mean over each decision interval (10 min) of what the
+plant will see, for the controller's horizon, plus - with ``forecast_uncertainty`` other than
+"none" - BOPTEST's AR(1) error (thermalsim.weather.forecast_error), seeded by scenario seed +
+simulated time so a forecast does not depend on what came before. The whole window (run plus
+the last forecast's horizon) is checked at start-up: a gap is an error naming the hours.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from thermalsim.protocols import WeatherActual, WeatherForecast
+from thermalsim.runtime.core import Outbound, ServiceCore
+from thermalsim.scenario import TICK_S, Scenario
+from thermalsim.weather import bundled_weather, forecast_means, temperature_at_ticks
+
+
+class WeatherCore(ServiceCore):
+    name = "weather"
+    role = "weather"
+    subscriptions = ()
+
+    def __init__(self, scenario: Scenario, run_id: str):
+        super().__init__()
+        self.sc = scenario
+        self.run_id = run_id
+        self.weather = bundled_weather(scenario.weather_source)
+        self.step_s = scenario.decision_period_ticks * TICK_S      # forecast interval = decision period
+        horizon_s = scenario.horizon_steps * self.step_s
+        self.actual_c = temperature_at_ticks(self.weather, scenario.sim_start, scenario.n_ticks, TICK_S,
+                                             extra_s=horizon_s)
+        per = scenario.decision_period_ticks
+        n_steps = -(-scenario.n_ticks // per) + scenario.horizon_steps
+        self.forecast_grid_c = forecast_means(self.weather, scenario.sim_start, n_steps, self.step_s, tick_s=TICK_S)
+
+    def forecast(self, tick: int) -> np.ndarray:
+        per = self.sc.decision_period_ticks
+        if tick % per:
+            raise ValueError(f"forecasts start on decision boundaries; tick {tick} is not")
+        j = tick // per
+        values = self.forecast_grid_c[j:j + self.sc.horizon_steps].copy()
+        level = self.sc.forecast_uncertainty
+        if level != "none":
+            from thermalsim.weather.forecast_error import temperature_forecast_error
+            rng = np.random.default_rng(self.sc.seed + tick * TICK_S)
+            values = values + temperature_forecast_error(self.sc.horizon_steps, level, rng)
+        return values
+
+    def release(self, tick: int) -> list[Outbound]:
+        hdr = dict(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name)
+        out: list[Outbound] = [("weather/actual", WeatherActual(**hdr, t_out_c=float(self.actual_c[tick])))]
+        if tick % self.sc.decision_period_ticks == 0:
+            out.append(("weather/forecast", WeatherForecast(
+                **hdr, step_s=self.step_s, t_out_c=tuple(float(x) for x in self.forecast(tick)),
+                uncertainty=self.sc.forecast_uncertainty)))
+        return out

@@ -1,0 +1,5 @@
+import sys
+
+from thermalsim.cli import main
+
+sys.exit(main())

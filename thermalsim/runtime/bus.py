@@ -1,0 +1,128 @@
+"""The bus: a thin wrapper over a Zenoh session delivering everything into one queue.
+
+Services run a single-threaded loop over ``ZenohBus.recv``; Zenoh callbacks only enqueue.
+Facts designed around (DESIGN.md §1, measured with zenoh 1.10): publish with
+CongestionControl.BLOCK (the default DROP can lose messages under load); the coordinator
+runs a router-mode session on a loopback port and every service is a client of it, with
+multicast scouting off (peers on a hub do not hear each other without gossip); a session is
+always closed (``with``) so exit never hangs; processes are spawned, never forked after
+``zenoh.open``; publications are gated on liveliness (a publisher's first messages are lost
+if sent before the subscriber's declaration has arrived).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import socket
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class BusEvent:
+    kind: str            # "msg" | "alive" | "dead"
+    key: str
+    payload: bytes = b""
+
+
+def free_tcp_port() -> int:
+    """A free TCP port on 127.0.0.1 (for the coordinator's router)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def zenoh_config(mode: str, endpoint: str) -> Any:
+    """Zenoh config for loopback co-simulation: a router that listens, or a client that connects."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    if mode == "router":
+        conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("connect/endpoints", "[]")
+    else:
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("listen/endpoints", "[]")
+    # keep timeouts short so a dead router is noticed quickly
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    return conf
+
+
+class ZenohBus:
+    """One Zenoh session; all subscriptions and liveliness changes go to one FIFO queue."""
+
+    def __init__(self, mode: str, endpoint: str):
+        import zenoh
+
+        self._zenoh = zenoh
+        self._queue: "queue.Queue[BusEvent]" = queue.Queue()
+        self._session = zenoh.open(zenoh_config(mode, endpoint))
+        self._subs: list[Any] = []
+        self._pubs: dict[str, Any] = {}
+        self._tokens: list[Any] = []
+        self._lock = threading.Lock()
+        self._closed = False
+
+    # -- receiving ---------------------------------------------------------------------------
+    def subscribe(self, key_expr: str) -> None:
+        def on_sample(sample: Any) -> None:
+            self._queue.put(BusEvent("msg", str(sample.key_expr), sample.payload.to_bytes()))
+
+        self._subs.append(self._session.declare_subscriber(key_expr, on_sample))
+
+    def watch_liveliness(self, key_expr: str) -> None:
+        """Report tokens matching key_expr as 'alive' (also those already present) and 'dead'."""
+        z = self._zenoh
+
+        def on_token(sample: Any) -> None:
+            kind = "alive" if sample.kind == z.SampleKind.PUT else "dead"
+            self._queue.put(BusEvent(kind, str(sample.key_expr)))
+
+        self._subs.append(self._session.liveliness().declare_subscriber(key_expr, on_token, history=True))
+
+    def recv(self, timeout_s: float | None) -> BusEvent | None:
+        try:
+            return self._queue.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    # -- sending -----------------------------------------------------------------------------
+    def declare_alive(self, key: str) -> None:
+        self._tokens.append(self._session.liveliness().declare_token(key))
+
+    def publish(self, key: str, payload: bytes) -> None:
+        z = self._zenoh
+        with self._lock:
+            pub = self._pubs.get(key)
+            if pub is None:
+                pub = self._session.declare_publisher(
+                    key, congestion_control=z.CongestionControl.BLOCK, reliability=z.Reliability.RELIABLE
+                )
+                self._pubs[key] = pub
+        pub.put(payload)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for obj in [*self._tokens, *self._subs, *self._pubs.values()]:
+            try:
+                obj.undeclare()
+            except Exception:  # pragma: no cover - best effort on shutdown
+                pass
+        try:
+            self._session.close()
+        except Exception:  # pragma: no cover
+            pass
+
+    def __enter__(self) -> "ZenohBus":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
