@@ -64,7 +64,7 @@ def _tail(path: Path, n: int = 15) -> str:
 
 class Launcher:
     def __init__(self, sc: Scenario, scenario_path: str, out_dir: Path, *, progress: bool = True,
-                 log_level: str = "INFO", grace_s: float = 10.0):
+                 log_level: str = "INFO", grace_s: float = 10.0, port: int | None = None):
         self.sc = sc
         self.scenario_path = scenario_path
         self.out_dir = Path(out_dir)
@@ -73,7 +73,7 @@ class Launcher:
         self.grace_s = grace_s
         self.procs: dict[str, subprocess.Popen] = {}
         self.logs: dict[str, Path] = {}
-        self._stopping = False
+        self.port = port
 
     @property
     def mcap_path(self) -> Path:
@@ -112,7 +112,7 @@ class Launcher:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         log_dir = self.out_dir / f"{self.sc.run_id}.logs"
         log_dir.mkdir(exist_ok=True)
-        port = free_tcp_port()
+        port = self.port or free_tcp_port()
         endpoint = f"tcp/127.0.0.1:{port}"
         run_id = self.sc.run_id
         common = ["--scenario", self.scenario_path, "--run-id", run_id, "--endpoint", endpoint,

@@ -51,6 +51,7 @@ class Scenario:
     horizon_steps: int = 144
     output_dir: str = "runs"
     comfort_override: tuple[float, float] | None = None
+    duration_h: float | None = None      # shorter than days*24 for quick runs (tests)
 
     @property
     def rooms(self) -> tuple[str, ...]:
@@ -58,6 +59,8 @@ class Scenario:
 
     @property
     def n_ticks(self) -> int:
+        if self.duration_h is not None:
+            return self.warmup_days * TICKS_PER_DAY + int(round(self.duration_h * 3600 / TICK_S))
         return (self.days + self.warmup_days) * TICKS_PER_DAY
 
     @property
@@ -135,7 +138,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     _known(doc, {"run", "building", "plant", "weather", "occupancy", "controller", "spot", "output", "comfort"},
            path, "<top>")
     run = _t(doc, "run", path)
-    _known(run, {"name", "start_date", "days", "seed", "season", "warmup_days"}, path, "run")
+    _known(run, {"name", "start_date", "days", "seed", "season", "warmup_days", "duration_h"}, path, "run")
     name = _val(run, "name", str, path, "run.name")
     start = _val(run, "start_date", dt.date, path, "run.start_date")
     if isinstance(start, dt.datetime):
@@ -152,6 +155,9 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     warmup = _val(run, "warmup_days", int, path, "run.warmup_days", 0)
     if not 0 <= warmup <= 7:
         raise ConfigError(path, "run.warmup_days", "must be in 0..7")
+    duration_h = _val(run, "duration_h", float, path, "run.duration_h", float(days * 24))
+    if not 0.5 <= duration_h <= days * 24 or (duration_h * 120) % 20:
+        raise ConfigError(path, "run.duration_h", f"must be in 0.5..{days * 24} h and a whole number of 10 min")
 
     base = Path(path).parent if path != "<memory>" else Path.cwd()
     bt = _t(doc, "building", path)
@@ -183,7 +189,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
 
     ot = _t(doc, "occupancy", path)
     _known(ot, {"source", "error_pct", "pattern", "tolerance_pct", "pool_generated"}, path, "occupancy")
-    osrc = _val(ot, "source", str, path, "occupancy.source", "uci")
+    osrc = _val(ot, "source", str, path, "occupancy.source", "bundled")
     if "/" in osrc or osrc.endswith(".csv"):
         osrc = str(_resolve(osrc, base))
     err = _val(ot, "error_pct", float, path, "occupancy.error_pct", 0.0)
@@ -208,8 +214,9 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     if not isinstance(options, Mapping):
         raise ConfigError(path, "controller.options", "must be a table")
     period_s = _val(ct, "decision_period_s", int, path, "controller.decision_period_s", 600)
-    if period_s % TICK_S or not 60 <= period_s <= 3600 or 3600 % period_s:
-        raise ConfigError(path, "controller.decision_period_s", "must be a multiple of 30 s dividing 3600 (e.g. 600)")
+    if period_s != 600:
+        # the forecast rule (20 samples per interval) and the MPC's composed model are 10-min
+        raise ConfigError(path, "controller.decision_period_s", f"only 600 s (the paper's 10 min) is supported, got {period_s}")
     horizon_h = _val(ct, "horizon_h", float, path, "controller.horizon_h", 24.0)
     if not 0.5 <= horizon_h <= 48.0:
         raise ConfigError(path, "controller.horizon_h", "must be in 0.5..48 h")
@@ -240,7 +247,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         occupancy_pattern=pattern, occupancy_tolerance_pct=tol, occupancy_pool_generated=pool_gen,
         controller=kind, controller_options=dict(options), spot_enabled=spot,
         decision_period_ticks=period_s // TICK_S, horizon_steps=horizon_steps, output_dir=out_dir,
-        comfort_override=override,
+        comfort_override=override, duration_h=None if duration_h == days * 24 else duration_h,
     )
 
 

@@ -27,7 +27,7 @@ CACHE_DIR = Path.home() / ".cache" / "thermalsim"
 
 def scenario_pool(sc: Scenario) -> OccupancyPool:
     """The pool a scenario draws from (real strings of the source + calibrated generated ones)."""
-    if sc.occupancy_source in ("uci", "arup", "default"):
+    if sc.occupancy_source == "bundled":
         return build_default_pool(n_generated_per_source=sc.occupancy_pool_generated // 2, cache_dir=CACHE_DIR)
     from thermalsim.occupancy.datasets import load_generic_csv
     from thermalsim.occupancy.pool import select_days
@@ -52,9 +52,9 @@ class OccupancyCore(ServiceCore):
         n_days = scenario.days + scenario.warmup_days
         self.assignment = build_assignment(
             pool, list(self.rooms), n_days, scenario.occupancy_error_pct, scenario.occupancy_pattern, scenario.seed,
-            source=scenario.occupancy_source, tolerance_pct=scenario.occupancy_tolerance_pct,
+            tolerance_pct=scenario.occupancy_tolerance_pct,
         )
-        self.injector = OccupancyInjector(self.assignment.actual, self.assignment.predicted)
+        self.injector = OccupancyInjector.from_assignment(self.assignment)
         for pick in self.assignment.picks:
             log.info("occupancy pick: %s", pick)
         self.horizon = scenario.horizon_steps
@@ -66,7 +66,7 @@ class OccupancyCore(ServiceCore):
         out: list[Outbound] = [("occupancy/actual", OccupancyActual(
             **hdr, room_ids=self.rooms, occupied=tuple(int(actual[r]) for r in self.rooms)))]
         if tick % self.period == 0:
-            fc = self.injector.forecast_at(tick, self.horizon, step_ticks=self.period)
+            fc = self.injector.forecast_at(tick, self.horizon)
             out.append(("occupancy/forecast", OccupancyForecast(
                 **hdr, step_s=self.period * TICK_S, room_ids=self.rooms,
                 occupied=tuple(tuple(int(x) for x in fc[r]) for r in self.rooms),
