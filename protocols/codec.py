@@ -93,12 +93,59 @@ def _check(schema: str, path: str, tp: Any, value: Any, meta: dict[str, Any]) ->
     return _check_scalar(schema, path, tp, value, meta)
 
 
+Checker = typing.Callable[[str, Any], Any]
+
+
+def _fast_scalar(schema: str, tp: Any, meta: dict[str, Any]) -> typing.Callable[[str, Any], Any]:
+    """A checker for the common valid case; any doubt falls back to the explicit checker."""
+    lo, hi = meta.get("minimum"), meta.get("maximum")
+    if tp is float:
+        def check_float(path: str, v: Any) -> Any:
+            if type(v) is float and math.isfinite(v) and (lo is None or v >= lo) and (hi is None or v <= hi):
+                return v
+            return _check_scalar(schema, path, float, v, meta)
+        return check_float
+    if tp is int:
+        def check_int(path: str, v: Any) -> Any:
+            if type(v) is int and (lo is None or v >= lo) and (hi is None or v <= hi):
+                return v
+            return _check_scalar(schema, path, int, v, meta)
+        return check_int
+    return lambda path, v: _check_scalar(schema, path, tp, v, meta)
+
+
+def _compile(schema: str, tp: Any, meta: dict[str, Any]) -> Checker:
+    if typing.get_origin(tp) is tuple:
+        (inner, _e) = typing.get_args(tp)
+        item = _compile(schema, inner, meta)
+
+        def check_list(path: str, value: Any) -> Any:
+            if not isinstance(value, (list, tuple)):
+                raise ProtocolError(schema, path, f"expected a list, got {type(value).__name__}")
+            try:
+                return tuple([item("", v) for v in value])
+            except ProtocolError:   # check again, element by element, to name the bad one
+                return tuple([item(f"{path}[{i}]", v) for i, v in enumerate(value)])
+
+        return check_list
+    return _fast_scalar(schema, tp, meta)
+
+
+@lru_cache(maxsize=None)
+def _checkers(cls: type) -> tuple[tuple[str, Checker], ...]:
+    hints = _hints(cls)
+    return tuple((f.name, _compile(cls.SCHEMA_NAME, hints[f.name], dict(f.metadata))) for f in dataclasses.fields(cls))
+
+
+@lru_cache(maxsize=None)
+def _field_names(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
 def validate(msg: Any) -> None:
     """Check a message object's field values (types, finiteness, ranges); raise ProtocolError."""
-    cls = type(msg)
-    schema = cls.SCHEMA_NAME
-    for f in dataclasses.fields(cls):
-        _check(schema, f.name, _hints(cls)[f.name], getattr(msg, f.name), dict(f.metadata))
+    for name, check in _checkers(type(msg)):
+        check(name, getattr(msg, name))
     post = getattr(msg, "check", None)
     if post is not None:
         post()
@@ -115,8 +162,8 @@ def encode(msg: Any) -> bytes:
     validate(msg)
     cls = type(msg)
     body: dict[str, Any] = {"schema": cls.SCHEMA_NAME, "schema_version": cls.SCHEMA_VERSION}
-    for f in dataclasses.fields(cls):
-        body[f.name] = _plain(getattr(msg, f.name))
+    for name in _field_names(cls):
+        body[name] = _plain(getattr(msg, name))
     return msgpack.packb(body, use_bin_type=True)
 
 
@@ -143,15 +190,15 @@ def decode(payload: bytes, expected: type[T] | None = None) -> T:
         raise ProtocolError(name, "schema_version", f"expected int, got {version!r}")
     if version != cls.SCHEMA_VERSION:
         raise ProtocolError(name, "schema_version", f"version {version} is not supported (ours: {cls.SCHEMA_VERSION})")
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(body) - set(names) - {"schema", "schema_version"})
-    if unknown:
-        raise ProtocolError(name, unknown[0], "unknown field")
+    if len(body) != len(_field_names(cls)) + 2:
+        unknown = sorted(set(body) - set(_field_names(cls)) - {"schema", "schema_version"})
+        if unknown:
+            raise ProtocolError(name, unknown[0], "unknown field")
     kwargs: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in body:
-            raise ProtocolError(name, f.name, "required field is missing")
-        kwargs[f.name] = _check(name, f.name, _hints(cls)[f.name], body[f.name], dict(f.metadata))
+    for fname, check in _checkers(cls):
+        if fname not in body:
+            raise ProtocolError(name, fname, "required field is missing")
+        kwargs[fname] = check(fname, body[fname])
     msg = cls(**kwargs)
     post = getattr(msg, "check", None)
     if post is not None:

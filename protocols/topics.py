@@ -3,6 +3,7 @@ machine never mix. Rates and validity: docs/causality.md."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 from thermalsim.protocols import messages as m
 
@@ -26,6 +27,7 @@ TOPIC_TYPES: dict[str, type] = {
 }
 
 
+@lru_cache(maxsize=4096)
 def topic_type(suffix: str) -> type:
     """Message type carried by a topic suffix (e.g. 'spot/room1/command'); KeyError if none."""
     parts = suffix.split("/")

@@ -34,16 +34,21 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     logger = cores["logger"]
     others = [n for n in names if n != "logger"]
 
+    subscribers: dict[str, list[str]] = {}
+
     def route(suffix: str, msg: Any) -> None:
         raw = encode(msg)
         cls = topic_type(suffix)
-        for n, core in cores.items():
-            if any(suffix_matches(p, suffix) for p in core.subscriptions):
-                m = decode(raw, cls)
-                if n == "logger":
-                    logger.accept_raw(suffix, m, raw)  # type: ignore[attr-defined]
-                else:
-                    core.accept(suffix, m)
+        names_for = subscribers.get(suffix)
+        if names_for is None:
+            names_for = subscribers[suffix] = [
+                n for n, core in cores.items() if any(suffix_matches(p, suffix) for p in core.subscriptions)]
+        for n in names_for:
+            m = decode(raw, cls)        # every subscriber decodes its own copy, as over Zenoh
+            if n == "logger":
+                logger.accept_raw(suffix, m, raw)  # type: ignore[attr-defined]
+            else:
+                cores[n].accept(suffix, m)
 
     status, reason = "complete", ""
     try:
