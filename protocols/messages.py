@@ -13,7 +13,7 @@ from thermalsim.protocols.codec import ProtocolError, register
 
 __all__ = [
     "Header", "Tick", "RunControl", "ServiceReady", "ServiceDone", "WeatherActual", "WeatherForecast",
-    "OccupancyActual", "OccupancyForecast", "RoomStates", "AhuCommand", "AhuState", "SpotCommand",
+    "OccupancyActual", "OccupancyForecast", "OccupancyDayPlan", "RoomStates", "AhuCommand", "AhuState", "SpotCommand",
     "ErrorReport", "PROTOCOL_VERSION",
 ]
 
@@ -144,6 +144,31 @@ class OccupancyForecast(Header):
         _same_length(self.SCHEMA_NAME, self.room_ids, ("occupied", self.occupied))
         if len({len(r) for r in self.occupied}) > 1:
             raise ProtocolError(self.SCHEMA_NAME, "occupied", "rows have different lengths")
+
+
+@register
+@dataclass(frozen=True)
+class OccupancyDayPlan(Header):
+    """Published at each simulated midnight: the day's predicted 30-s occupancy string of every
+    room and where it came from, so a recording alone lets the analyser recompute the
+    injected error (normalised Hamming distance to the actual string, paper §4.2)."""
+
+    SCHEMA_NAME = "thermalsim.OccupancyDayPlan"
+    SCHEMA_VERSION = 1
+    day: int = F("day", 0, None, "day index in the run")
+    room_ids: tuple[str, ...] = F(description="rooms, in building order")
+    predicted: tuple[tuple[int, ...], ...] = F("", 0, 1, "predicted occupancy per room, 2880 samples of 30 s")
+    actual_source: tuple[str, ...] = F(description="data set / date of each room's actual string")
+    predicted_source: tuple[str, ...] = F(description="data set / date (or generated) of each prediction")
+    target_error_pct: float = F("%", 0.0, 100.0, "requested error level")
+    achieved_error_pct: tuple[float, ...] = F("%", 0.0, 100.0, "distance prediction -> actual per room")
+
+    def check(self) -> None:
+        _same_length(self.SCHEMA_NAME, self.room_ids, ("predicted", self.predicted),
+                     ("actual_source", self.actual_source), ("predicted_source", self.predicted_source),
+                     ("achieved_error_pct", self.achieved_error_pct))
+        if any(len(r) != 2880 for r in self.predicted):
+            raise ProtocolError(self.SCHEMA_NAME, "predicted", "each row must have 2880 samples")
 
 
 @register

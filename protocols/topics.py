@@ -20,6 +20,7 @@ TOPIC_TYPES: dict[str, type] = {
     "weather/forecast": m.WeatherForecast,
     "occupancy/actual": m.OccupancyActual,
     "occupancy/forecast": m.OccupancyForecast,
+    "occupancy/day-plan": m.OccupancyDayPlan,
     "plant/rooms": m.RoomStates,
     "plant/ahu": m.AhuState,
     "control/ahu": m.AhuCommand,

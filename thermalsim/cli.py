@@ -12,14 +12,16 @@ from thermalsim.building import ConfigError
 log = logging.getLogger("thermalsim")
 
 
-def _print_kpis(kpis: dict, stream=sys.stdout) -> None:
+def _print_kpis(kpis: dict, stream=None) -> None:
+    stream = stream or sys.stdout
     def g(key: str) -> str:
         v = kpis.get(key)
         return "n/a" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))
     print(f"energy      {g('ener_tot_kwh')} kWh", file=stream)
     print(f"discomfort  {g('disc_pct_pooled')} % of occupied samples (pooled; "
           f"{g('disc_pct_pooled_tol001')} % beyond 0.01 K)", file=stream)
-    rooms = sorted(k[len("disc_pct_"):] for k in kpis if k.startswith("disc_pct_room"))
+    rooms = sorted(k[len("disc_pct_"):] for k in kpis
+                   if k.startswith("disc_pct_") and not any(t in k for t in ("pooled", "_tol", "_iso", "_day")))
     if rooms:
         print("  per room  " + ", ".join(f"{r} {g('disc_pct_' + r)}" for r in rooms), file=stream)
 
@@ -149,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except ValueError as exc:   # data errors (weather gaps, occupancy files, ...) name file and field
+    except (ValueError, LookupError) as exc:   # data errors (weather gaps, occupancy files, no candidate, ...)
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -44,6 +44,7 @@ class Scenario:
     occupancy_pattern: int
     occupancy_tolerance_pct: float
     occupancy_pool_generated: int
+    occupancy_actuals: str
     controller: str
     controller_options: dict[str, Any] = field(default_factory=dict)
     spot_enabled: bool = True
@@ -188,7 +189,10 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         raise ConfigError(path, "weather.forecast_uncertainty", f"must be one of {list(UNCERTAINTY_LEVELS)}")
 
     ot = _t(doc, "occupancy", path)
-    _known(ot, {"source", "error_pct", "pattern", "tolerance_pct", "pool_generated"}, path, "occupancy")
+    _known(ot, {"source", "error_pct", "pattern", "tolerance_pct", "pool_generated", "actuals"}, path, "occupancy")
+    actuals = _val(ot, "actuals", str, path, "occupancy.actuals", "real")
+    if actuals not in ("real", "eligible"):
+        raise ConfigError(path, "occupancy.actuals", f"must be 'real' or 'eligible', got {actuals!r}")
     osrc = _val(ot, "source", str, path, "occupancy.source", "bundled")
     if "/" in osrc or osrc.endswith(".csv"):
         osrc = str(_resolve(osrc, base))
@@ -244,7 +248,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         path=path, text=text, name=name, start_date=start, days=days, seed=seed, season=season,
         building=building, plant_model=model, initial_temp_c=t0, reset_daily=reset, warmup_days=warmup,
         weather_source=wsrc, forecast_uncertainty=unc, occupancy_source=osrc, occupancy_error_pct=err,
-        occupancy_pattern=pattern, occupancy_tolerance_pct=tol, occupancy_pool_generated=pool_gen,
+        occupancy_pattern=pattern, occupancy_tolerance_pct=tol, occupancy_pool_generated=pool_gen, occupancy_actuals=actuals,
         controller=kind, controller_options=dict(options), spot_enabled=spot,
         decision_period_ticks=period_s // TICK_S, horizon_steps=horizon_steps, output_dir=out_dir,
         comfort_override=override, duration_h=None if duration_h == days * 24 else duration_h,

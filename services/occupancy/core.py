@@ -2,7 +2,9 @@
 decision period) for each room.
 
 Real weekday strings of the pool are assigned to the rooms deterministically from the
-scenario seed; the prediction is the actual string at 0 % error, else the paper's erroneous
+scenario seed (``occupancy.actuals = "real"``: any real weekday; ``"eligible"``: only those
+with 15 candidate predictions at every paper error level 5-20 %, so that every level and the
+0 % reference run share the same actual days - what a robustness campaign needs); the prediction is the actual string at 0 % error, else the paper's erroneous
 string at ``error_pct`` (pattern ``pattern`` of 15), picked from the error matrix
 (thermalsim.occupancy.injector). The forecast uses the paper's 10-minute rule: an interval
 is unoccupied only if all its 30-s samples are. Every pick is logged with its achieved error.
@@ -14,15 +16,16 @@ from pathlib import Path
 
 import numpy as np
 
-from thermalsim.occupancy.injector import OccupancyInjector, build_assignment
+from thermalsim.occupancy.injector import OccupancyInjector, build_assignment, eligible_actuals
 from thermalsim.occupancy.pool import OccupancyPool, build_default_pool
-from thermalsim.protocols import OccupancyActual, OccupancyForecast
+from thermalsim.protocols import OccupancyActual, OccupancyDayPlan, OccupancyForecast
 from thermalsim.runtime.core import Outbound, ServiceCore
 from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
 
 log = logging.getLogger(__name__)
 
 CACHE_DIR = Path.home() / ".cache" / "thermalsim"
+PAPER_ERROR_LEVELS_PCT = (5.0, 10.0, 15.0, 20.0)
 
 
 def scenario_pool(sc: Scenario) -> OccupancyPool:
@@ -50,9 +53,16 @@ class OccupancyCore(ServiceCore):
         self.rooms = scenario.rooms
         pool = scenario_pool(scenario)
         n_days = scenario.days + scenario.warmup_days
+        actual_indices = None
+        if scenario.occupancy_actuals == "eligible":
+            actual_indices = eligible_actuals(pool, error_levels_pct=PAPER_ERROR_LEVELS_PCT, n_patterns=15,
+                                              tolerance_pct=scenario.occupancy_tolerance_pct)
+            if len(actual_indices) == 0:
+                raise ValueError(f"occupancy: no real string has 15 candidates at every level {PAPER_ERROR_LEVELS_PCT} % "
+                                 f"within ±{scenario.occupancy_tolerance_pct} pp; widen occupancy.tolerance_pct")
         self.assignment = build_assignment(
             pool, list(self.rooms), n_days, scenario.occupancy_error_pct, scenario.occupancy_pattern, scenario.seed,
-            tolerance_pct=scenario.occupancy_tolerance_pct,
+            tolerance_pct=scenario.occupancy_tolerance_pct, actual_indices=actual_indices,
         )
         self.injector = OccupancyInjector.from_assignment(self.assignment)
         for pick in self.assignment.picks:
@@ -60,11 +70,25 @@ class OccupancyCore(ServiceCore):
         self.horizon = scenario.horizon_steps
         self.period = scenario.decision_period_ticks
 
+    def day_plan(self, day: int, hdr: dict) -> OccupancyDayPlan:
+        picks = {p.room: p for p in self.assignment.picks if p.day == day}
+        sl = slice(day * TICKS_PER_DAY, (day + 1) * TICKS_PER_DAY)
+        return OccupancyDayPlan(
+            **hdr, day=day, room_ids=self.rooms,
+            predicted=tuple(tuple(int(x) for x in self.assignment.predicted[r][sl]) for r in self.rooms),
+            actual_source=tuple(f"{picks[r].actual_source} {picks[r].actual_date}" for r in self.rooms),
+            predicted_source=tuple(picks[r].predicted_source for r in self.rooms),
+            target_error_pct=float(self.sc.occupancy_error_pct),
+            achieved_error_pct=tuple(float(picks[r].achieved_error_pct) for r in self.rooms),
+        )
+
     def release(self, tick: int) -> list[Outbound]:
         hdr = dict(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name)
         actual = self.injector.actual_at(tick)
         out: list[Outbound] = [("occupancy/actual", OccupancyActual(
             **hdr, room_ids=self.rooms, occupied=tuple(int(actual[r]) for r in self.rooms)))]
+        if tick % TICKS_PER_DAY == 0:
+            out.append(("occupancy/day-plan", self.day_plan(tick // TICKS_PER_DAY, hdr)))
         if tick % self.period == 0:
             fc = self.injector.forecast_at(tick, self.horizon)
             out.append(("occupancy/forecast", OccupancyForecast(

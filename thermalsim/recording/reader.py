@@ -96,6 +96,24 @@ def decoded_messages(path: str | Path) -> Iterator[tuple[str, Any]]:
         yield m.topic, decode(m.data, cls)
 
 
+def _typed_metadata(run_meta: dict[str, str], scenario_doc: dict[str, Any]) -> dict[str, Any]:
+    """MCAP metadata is str -> str; parse the known fields once, here at the edge."""
+    out: dict[str, Any] = dict(run_meta)
+    for key in ("seed", "n_ticks", "tick_s", "warmup_days"):
+        if key in out:
+            out[key] = int(out[key])
+    for key in ("t_low_c", "t_high_c"):
+        if key in out:
+            out[key] = float(out[key])
+    for key in ("room_ids", "services", "versions"):
+        if key in out:
+            out[key] = json.loads(out[key])
+    if "spot_enabled" in out:
+        out["spot_enabled"] = out["spot_enabled"] == "true"
+    out["scenario"] = scenario_doc
+    return out
+
+
 def load_run(path: str | Path) -> RunData:
     """Build the analyser's arrays from a recording (see RunData for shapes and meaning)."""
     messages, meta, finished = read_recording(path)
@@ -158,7 +176,7 @@ def load_run(path: str | Path) -> RunData:
     season = run_meta["season"]
     band = ComfortBand(float(run_meta["t_low_c"]), float(run_meta["t_high_c"]))
     return RunData(
-        run_id=run_meta["run_id"], metadata={**run_meta, "scenario": scenario_doc}, tick_s=tick_s,
+        run_id=run_meta["run_id"], metadata=_typed_metadata(run_meta, scenario_doc), tick_s=tick_s,
         room_ids=room_ids, start_date=run_meta["start_date"], season=season,
         pmv_low=np.full(nr, band.pmv_low), pmv_high=np.full(nr, band.pmv_high),
         t_low_c=np.full(nr, band.t_low_c), t_high_c=np.full(nr, band.t_high_c),

@@ -1,0 +1,94 @@
+"""CLI behaviour and recordings: a full in-process day, replay, JSON export, bad inputs."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import pytest
+from mcap.reader import make_reader
+
+from thermalsim.cli import main
+from thermalsim.recording.reader import load_run, read_recording
+from thermalsim.runtime.inprocess import run_inprocess
+from thermalsim.scenario import load_scenario
+
+
+def test_help_lists_commands(capsys):
+    with pytest.raises(SystemExit) as ei:
+        main(["--help"])
+    assert ei.value.code == 0
+    out = capsys.readouterr().out
+    for cmd in ("run", "replay", "export-json", "validate"):
+        assert cmd in out
+
+
+@pytest.mark.parametrize("name", ["winter-day", "summer-day"])
+def test_full_bundled_day_in_process(name, tmp_path):
+    sc = load_scenario(name)
+    if sc.season == "summer":
+        # the paper's summer schedule over-cools (DESIGN.md §7.3), so no fan would ever run;
+        # the original code's 24-h u = 30 degC schedule makes the rooms warm enough for SPOT fans
+        sc = dataclasses.replace(sc, controller="schedule-original")
+    path = run_inprocess(sc, tmp_path / "run.mcap", progress=False)
+    run = load_run(path)
+    assert run.complete and run.n_ticks == 2880
+    assert run.occupied.any()                                 # real occupancy reached the plant
+    assert (run.power_kw >= 0).all() and run.power_kw.sum() > 0
+    if sc.season == "winter":
+        assert run.heater_duty.max() > 0 and run.fan_speed_m_s.max() == 0
+    else:
+        assert run.fan_speed_m_s.max() > 0 and run.heater_duty.max() == 0
+    # SPOT acts only on actual occupancy
+    assert not ((run.heater_duty > 0) & (run.occupied == 0)).any()
+    assert not ((run.fan_speed_m_s > 0) & (run.occupied == 0)).any()
+
+
+def test_replay_and_export(tmp_path, make_scenario, capsys):
+    sc = load_scenario(make_scenario("rep", hours=1.0))
+    path = run_inprocess(sc, tmp_path / "run.mcap", progress=False)
+    assert main(["replay", str(path), "--out", str(tmp_path / "rep")]) == 0
+    out = capsys.readouterr().out
+    assert "energy" in out and "kWh" in out and "discomfort" in out
+    kpis = json.loads((tmp_path / "rep" / "kpis.json").read_text())
+    assert kpis                                                 # written next to the plot
+    assert (tmp_path / "rep" / "plot.png").stat().st_size > 10_000
+    dst = tmp_path / "json.mcap"
+    assert main(["export-json", str(path), str(dst)]) == 0
+    with open(dst, "rb") as fh:
+        reader = make_reader(fh)
+        n = 0
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+            body = json.loads(message.data)
+            assert body["schema"] == schema.name
+            n += 1
+    assert n == len(read_recording(path)[0])
+
+
+def test_weather_gap_is_refused_naming_the_hours(tmp_path):
+    bad = tmp_path / "july.toml"
+    bad.write_text("""
+[run]
+name = "july"
+start_date = 2016-07-15
+season = "summer"
+[weather]
+source = "kitchener-waterloo-2016-07"
+[controller]
+kind = "schedule"
+""")
+    proc = subprocess.run([sys.executable, "-m", "thermalsim", "validate", str(bad)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "kitchener-waterloo-2016-07" in proc.stderr and "2016-07-15" in proc.stderr and "missing" in proc.stderr
+
+
+def test_bad_scenario_exits_2_naming_file_and_field(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[run]\nname = "x"\nstart_date = 2016-01-15\nseason = "winter"\n[weather]\nsource = "x"\n'
+                   '[controller]\nkind = "magic"\n')
+    proc = subprocess.run([sys.executable, "-m", "thermalsim", "run", str(bad), "--in-process"], capture_output=True,
+                          text=True)
+    assert proc.returncode == 2
+    assert str(bad) in proc.stderr and "controller.kind" in proc.stderr

@@ -1,0 +1,84 @@
+"""Schedule, reactive and SPOT rules on hand-made observations."""
+from __future__ import annotations
+
+import datetime as dt
+
+import numpy as np
+import pytest
+
+from thermalsim.building import paper_building
+from thermalsim.control.base import ControllerContext, Observation
+from thermalsim.control.reactive import ReactiveController
+from thermalsim.control.registry import make_controller
+from thermalsim.physics.comfort import ComfortBand, linear_pmv
+from thermalsim.physics.params import PAPER_PARAMS
+from thermalsim.services.spot.core import SPOT_MARGIN_K, fan_speed, heater_duty
+
+
+def ctx(season: str) -> ControllerContext:
+    b = paper_building()
+    return ControllerContext(building=b, season=season, comfort=tuple(ComfortBand.for_season(season) for _ in b.room_ids),
+                             start=dt.datetime(2016, 1, 15), spot_enabled=False)
+
+
+def obs(hour: float, t_oc: float = 21.0, occupied=(0, 0, 0, 0, 0), recent=None) -> Observation:
+    n = 5
+    t = np.full(n, t_oc)
+    return Observation(tick=int(hour * 120), sim_time_s=int(hour * 3600),
+                       local_time=dt.datetime(2016, 1, 15) + dt.timedelta(hours=hour), t_oc_c=t, t_un_c=t, t_base_c=t,
+                       delta_k=np.zeros(n), occupied_now=np.array(occupied), occupied_recent=np.array(recent or occupied),
+                       t_out_now_c=0.0, weather_forecast_c=np.zeros(144), occupancy_forecast=np.zeros((n, 144)),
+                       spot_fan_m_s=np.zeros(n), spot_heater_duty=np.zeros(n))
+
+
+@pytest.mark.parametrize("season, u", [("winter", 20.0), ("summer", 15.0)])
+def test_paper_schedule(season, u):
+    c = make_controller("schedule", ctx(season))
+    on = c.decide(obs(9.0))
+    assert on.supply_temp_c == u and on.recirc_fraction == 0.8
+    np.testing.assert_allclose(on.room_flow_m3_s, 0.236)         # per room (paper §3.1)
+    assert c.decide(obs(17.99)).room_flow_m3_s.sum() > 0
+    assert c.decide(obs(18.0)).room_flow_m3_s.sum() == 0          # off 18:00-09:00
+    assert c.decide(obs(8.9)).room_flow_m3_s.sum() == 0
+
+
+def test_original_code_schedule_runs_24h():
+    c = make_controller("schedule-original", ctx("winter"))
+    for h in (0.0, 3.0, 12.0, 23.5):
+        d = c.decide(obs(h))
+        assert d.supply_temp_c == 30.0 and d.recirc_fraction == 0.8
+        assert d.room_flow_m3_s.sum() == pytest.approx(0.05)       # per zone, split over 5 rooms
+
+
+def test_reactive_serves_only_occupied_zone():
+    c = ReactiveController(ctx("winter"))
+    empty = c.decide(obs(12.0, t_oc=20.0))
+    assert empty.room_flow_m3_s.sum() == 0.0                       # setback: nobody measured
+    one = c.decide(obs(12.0, t_oc=20.0, occupied=(1, 0, 0, 0, 0)))
+    assert one.room_flow_m3_s.sum() >= 0.236 - 1e-12               # zone minimum while occupied
+    assert np.ptp(one.room_flow_m3_s) == 0                          # one VAV, equal split
+    assert one.supply_temp_c == 30.0
+    cold = c.decide(obs(12.0, t_oc=17.0, occupied=(1, 0, 0, 0, 0)))
+    assert cold.room_flow_m3_s.sum() > one.room_flow_m3_s.sum()     # proportional on the error
+    protect = c.decide(obs(3.0, t_oc=18.2))                         # empty but near the 18 degC limit
+    assert protect.room_flow_m3_s.sum() > 0
+
+
+def test_spot_fan_brings_pmv_to_target():
+    band = ComfortBand.for_season("summer")
+    assert fan_speed(24.0, band.pmv_high) == 0.0                   # inside the band: off
+    v = fan_speed(26.0, band.pmv_high)
+    target = band.pmv_high - 0.2466 * SPOT_MARGIN_K
+    assert float(linear_pmv(26.0, v)) == pytest.approx(target, abs=1e-9)
+    assert fan_speed(40.0, band.pmv_high) == pytest.approx(1.4075 / (2 * 0.581))   # saturates at the useful max
+
+
+def test_spot_heater_duty_rule():
+    p = PAPER_PARAMS
+    # at the target with T_un such that the steady duty is 0.5: S_ss = (a (T_set - T_un) - Q_oc) / Q_he
+    t_set = 21.0 + SPOT_MARGIN_K
+    t_un = t_set - (0.5 * p.q_he_kw + p.q_oc_kw) / p.alpha_in_kw_k
+    assert heater_duty(t_set, t_un, 21.0, alpha_in_kw_k=p.alpha_in_kw_k, q_oc_kw=p.q_oc_kw,
+                       q_he_kw=p.q_he_kw) == pytest.approx(0.5)
+    assert heater_duty(15.0, 15.0, 21.0, alpha_in_kw_k=p.alpha_in_kw_k, q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw) == 1.0
+    assert heater_duty(23.0, 22.5, 21.0, alpha_in_kw_k=p.alpha_in_kw_k, q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw) == 0.0

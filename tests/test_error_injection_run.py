@@ -1,0 +1,52 @@
+"""Issue 3: a run at 20 % error records actual and predicted occupancy; the error is recomputable."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from thermalsim.occupancy.strings import forecast_10min
+from thermalsim.recording.reader import decoded_messages, load_run
+from thermalsim.runtime.inprocess import run_inprocess
+from thermalsim.scenario import load_scenario
+
+
+def test_20pct_run_records_actual_and_prediction(make_scenario, tmp_path):
+    sc = load_scenario(make_scenario("err20", hours=24.0, error=20.0, pattern=3))
+    path = run_inprocess(sc, tmp_path / "run.mcap", progress=False)
+    run = load_run(path)
+    plans = [m for topic, m in decoded_messages(path) if topic.endswith("occupancy/day-plan")]
+    assert len(plans) == 1 and plans[0].target_error_pct == 20.0
+    plan = plans[0]
+    predicted = np.array(plan.predicted, dtype=np.uint8)                # (rooms, 2880)
+    actual = run.occupied.T                                             # (rooms, 2880), as the plant saw it
+    recomputed = (predicted != actual).mean(axis=1) * 100
+    np.testing.assert_allclose(recomputed, plan.achieved_error_pct, atol=1e-9)
+    assert np.all(np.abs(recomputed - 20.0) <= sc.occupancy_tolerance_pct)
+    # every 10-min forecast the controller got is the paper's rule applied to the prediction
+    f10 = forecast_10min(predicted)
+    for tick, fc in run.predicted_occupancy.items():
+        j = tick // 20
+        n = min(fc.shape[1], 144 - j)
+        np.testing.assert_array_equal(fc[:, :n], f10[:, j:j + n])
+
+
+def test_same_seed_same_picks_other_pattern_other_picks(make_scenario, tmp_path):
+    a = run_inprocess(load_scenario(make_scenario("p3", hours=0.5, error=20.0, pattern=3)), tmp_path / "a.mcap",
+                      progress=False)
+    b = run_inprocess(load_scenario(make_scenario("p3", hours=0.5, error=20.0, pattern=3)), tmp_path / "b.mcap",
+                      progress=False)
+    c = run_inprocess(load_scenario(make_scenario("p4", hours=0.5, error=20.0, pattern=4)), tmp_path / "c.mcap",
+                      progress=False)
+    plan = lambda p: next(m for t, m in decoded_messages(p) if t.endswith("occupancy/day-plan"))
+    assert plan(a).predicted == plan(b).predicted
+    assert plan(a).predicted != plan(c).predicted
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_no_candidate_is_a_clear_error(make_scenario):
+    from thermalsim.occupancy.injection import NoCandidateError
+    from thermalsim.services.occupancy.core import OccupancyCore
+
+    sc = load_scenario(make_scenario("e5", hours=0.5, error=5.0))
+    with pytest.raises(NoCandidateError, match="5 % ± 1 pp"):
+        OccupancyCore(sc, sc.run_id)

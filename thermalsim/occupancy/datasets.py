@@ -1,0 +1,482 @@
+"""Loaders for real occupancy data, with validation that names file, line and reason.
+
+Three formats are read into :class:`~thermalsim.occupancy.strings.OccupancyDay` lists:
+
+* :func:`load_uci` — UCI "Occupancy Detection" (Candanedo & Feldheim 2016): one office
+  room in Mons (Belgium), ~1-min samples, ground truth from time-stamped pictures.
+* :func:`load_arup` — Arup desk PIR sensor (arupiot/smarter_environments), 1-min samples.
+  The raw PIR reading ``value`` is used; ``Occupancy_State`` is ignored because it is a
+  model's inference from that reading, not an observation.
+* :func:`load_generic_csv` — the format for users' own data (below).
+
+Default paths are the package-data copies under ``thermalsim/data/occupancy`` (see
+``ATTRIBUTION.md`` there for licences).
+
+Generic CSV format
+------------------
+A header row, then one row per reading, comma separated, UTF-8::
+
+    timestamp,space_id,occupied
+    2024-03-04T08:00:00,room-101,0
+    2024-03-04T08:01:00,room-101,1
+
+* ``timestamp``: ISO 8601 local wall-clock time without UTC offset
+  (``YYYY-MM-DD HH:MM[:SS[.ffffff]]``, ``T`` or space separator);
+* ``space_id``: non-empty text; several spaces may share a file;
+* ``occupied``: ``0`` or ``1`` (``0.0``/``1.0`` accepted);
+* readings regularly sampled (any period up to ``max_gap_s``), strictly increasing in
+  time per space (rows of different spaces may interleave). Extra columns are ignored.
+  Event logs (a row only at each change of state) are not this format: resample them
+  to regular samples first.
+
+Local days with a daylight-saving change are not special-cased: time is taken as wall
+clock, so a spring-forward day has an hour of gap and a fall-back day fails the
+monotonic-time check.
+
+Every loader raises :class:`OccupancyDataError` on a missing column, an unparsable
+timestamp, time that does not strictly increase (per space), or an occupancy value that
+is not 0 or 1 (including empty and NaN).
+
+Days and pools
+--------------
+Loaders keep every calendar day, weekends included (an all-zero weekend is a legitimate
+string). By default they return only *whole* days — every 30-s slot covered after
+bridging gaps up to ``max_gap_s`` — and with ``partial_days=True`` also the others,
+with their gaps. What enters an error-matrix pool is decided by
+:func:`thermalsim.occupancy.pool.select_days` (weekdays only, holidays, minimum occupied
+and observed fractions), which gives a reason for every day it leaves out.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import math
+import os
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Union
+
+import numpy as np
+
+try:  # Python >= 3.11
+    from importlib.resources.abc import Traversable
+except ImportError:  # pragma: no cover - Python 3.10
+    from importlib.abc import Traversable
+
+from thermalsim.occupancy.strings import (
+    DEFAULT_MAX_GAP_S,
+    SAMPLES_PER_DAY,
+    OccupancyDay,
+    gap_ranges,
+    resample_to_slots,
+)
+
+__all__ = [
+    "OccupancyDataError",
+    "PathLike",
+    "UCI_FILES",
+    "ARUP_FILE",
+    "data_path",
+    "load_uci",
+    "load_arup",
+    "load_generic_csv",
+]
+
+PathLike = Union[str, os.PathLike, Traversable]
+"""A file system path or an ``importlib.resources`` Traversable."""
+
+UCI_FILES: tuple[str, ...] = ("datatest.txt", "datatraining.txt", "datatest2.txt")
+"""UCI Occupancy Detection files shipped in ``data/occupancy/uci-occupancy-detection``."""
+
+ARUP_FILE: str = "occupancy_train_d1motion.csv"
+"""Arup desk PIR file shipped in ``data/occupancy/arup-desk``."""
+
+_EPOCH = _dt.datetime(1970, 1, 1)
+_DAY_S = 86_400
+
+
+class OccupancyDataError(ValueError):
+    """An occupancy data file is malformed.
+
+    The message is ``"<file>:<line>: <reason>"``; the parts are also attributes.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    line : int
+        1-based line number (the header is line 1; 0 if the file is empty).
+    reason : str
+        What is wrong.
+    """
+
+    def __init__(self, path: str, line: int, reason: str) -> None:
+        self.path = path
+        self.line = line
+        self.reason = reason
+        super().__init__(f"{path}:{line}: {reason}")
+
+
+def data_path(*parts: str) -> Traversable:
+    """Path of a file shipped in ``thermalsim/data/occupancy``.
+
+    Parameters
+    ----------
+    *parts : str
+        Path components below ``data/occupancy``, e.g.
+        ``("uci-occupancy-detection", "datatest.txt")``.
+    """
+    node = resources.files("thermalsim").joinpath("data", "occupancy")
+    for part in parts:
+        node = node.joinpath(part)
+    return node
+
+
+# ---------------------------------------------------------------------------- parsing
+
+
+@dataclass
+class _Series:
+    """Readings of one space from one or more files, in time order."""
+
+    times_s: list[float]
+    values: list[int]
+    file_idx: list[int]
+    last_line: int = 0
+    last_file: int = -1
+
+
+def _label(path: PathLike) -> str:
+    return str(path)
+
+
+def _source_label(path: PathLike, dataset_dir: str | None) -> str:
+    """Short name recorded in OccupancyDay.source, e.g. 'uci-occupancy-detection/x.txt'."""
+    name = Path(str(path)).name if not isinstance(path, Traversable) else path.name
+    return f"{dataset_dir}/{name}" if dataset_dir else name
+
+
+def _open_text(path: PathLike):
+    if isinstance(path, (str, os.PathLike)):
+        return open(path, "r", encoding="utf-8", newline="")
+    return path.open("r", encoding="utf-8", newline="")
+
+
+def _parse_time(text: str, path: str, line: int) -> float:
+    """Seconds since 1970-01-01 00:00 of a naive local ISO 8601 timestamp."""
+    s = text.strip()
+    if not s:
+        raise OccupancyDataError(path, line, "empty timestamp")
+    try:
+        stamp = _dt.datetime.fromisoformat(s)
+    except ValueError:
+        raise OccupancyDataError(
+            path, line, f"unparsable timestamp {text!r} (expected ISO 8601 local time)"
+        ) from None
+    if stamp.tzinfo is not None:
+        raise OccupancyDataError(
+            path, line,
+            f"timestamp {text!r} has a UTC offset; give local wall-clock time without offset",
+        )
+    return (stamp - _EPOCH).total_seconds()
+
+
+def _parse_occupied(text: str, column: str, path: str, line: int) -> int:
+    s = text.strip()
+    if not s:
+        raise OccupancyDataError(path, line, f"empty value in column {column!r} (must be 0 or 1)")
+    try:
+        x = float(s)
+    except ValueError:
+        raise OccupancyDataError(
+            path, line, f"value {text!r} in column {column!r} is not a number (must be 0 or 1)"
+        ) from None
+    if math.isnan(x):
+        raise OccupancyDataError(path, line, f"NaN in column {column!r} (must be 0 or 1)")
+    if x not in (0.0, 1.0):
+        raise OccupancyDataError(
+            path, line, f"value {text!r} in column {column!r} is not 0 or 1"
+        )
+    return int(x)
+
+
+def _header_index(header: list[str], name: str, path: str) -> int:
+    cleaned = [h.strip() for h in header]
+    if name not in cleaned:
+        raise OccupancyDataError(
+            path, 1, f"missing column {name!r} (columns found: {', '.join(cleaned) or 'none'})"
+        )
+    return cleaned.index(name)  # first occurrence (the Arup file has two 'time' columns)
+
+
+def _read_rows(
+    path: PathLike,
+    *,
+    time_col: str,
+    value_col: str,
+    space_col: str | None,
+    default_space: str,
+    row_number_column: bool,
+    file_idx: int,
+    series: dict[str, _Series],
+) -> None:
+    """Parse one CSV file into ``series`` (per space), validating every row."""
+    label = _label(path)
+    try:
+        fh = _open_text(path)
+    except FileNotFoundError:
+        raise OccupancyDataError(label, 0, "file not found") from None
+    with fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise OccupancyDataError(label, 0, "empty file (no header row)") from None
+        except csv.Error as exc:
+            raise OccupancyDataError(label, 1, f"CSV error: {exc}") from None
+        it = _header_index(header, time_col, label)
+        iv = _header_index(header, value_col, label)
+        isp = _header_index(header, space_col, label) if space_col else None
+        n_head = len(header)
+        try:
+            for row in reader:
+                line = reader.line_num
+                if not row or all(not c.strip() for c in row):
+                    continue  # blank line
+                if row_number_column and len(row) == n_head + 1:
+                    row = row[1:]  # R write.table style: unnamed leading row number
+                if len(row) < n_head:
+                    raise OccupancyDataError(
+                        label, line, f"expected {n_head} fields, found {len(row)}"
+                    )
+                t = _parse_time(row[it], label, line)
+                v = _parse_occupied(row[iv], value_col, label, line)
+                if isp is not None:
+                    space = row[isp].strip()
+                    if not space:
+                        raise OccupancyDataError(label, line, f"empty {space_col!r}")
+                else:
+                    space = default_space
+                s = series.setdefault(space, _Series([], [], []))
+                if s.times_s and t <= s.times_s[-1]:
+                    prev = _EPOCH + _dt.timedelta(seconds=s.times_s[-1])
+                    where = (
+                        f"line {s.last_line}" if s.last_file == file_idx
+                        else "the previous file's last reading"
+                    )
+                    raise OccupancyDataError(
+                        label, line,
+                        f"time {row[it].strip()!r} is not after the previous reading "
+                        f"{prev.isoformat(sep=' ')} ({where}) for space {space!r}; "
+                        "time must strictly increase",
+                    )
+                s.times_s.append(t)
+                s.values.append(v)
+                s.file_idx.append(file_idx)
+                s.last_line = line
+                s.last_file = file_idx
+        except csv.Error as exc:
+            raise OccupancyDataError(label, reader.line_num, f"CSV error: {exc}") from None
+
+
+def _series_to_days(
+    space: str,
+    series: _Series,
+    sources: Sequence[str],
+    *,
+    max_gap_s: float,
+    partial_days: bool,
+) -> list[OccupancyDay]:
+    """Resample one space's readings onto 30-s slots and cut them into days."""
+    t = np.asarray(series.times_s, dtype=np.float64)
+    v = np.asarray(series.values, dtype=np.uint8)
+    f = np.asarray(series.file_idx, dtype=np.int64)
+    if t.size == 0:
+        return []
+    first_day_s = math.floor(t[0] / _DAY_S) * _DAY_S
+    n_days = int(math.floor(t[-1] / _DAY_S) - first_day_s / _DAY_S) + 1
+    bits, observed = resample_to_slots(
+        t - first_day_s, v, n_days * SAMPLES_PER_DAY, max_gap_s=max_gap_s
+    )
+    bits = bits.reshape(n_days, SAMPLES_PER_DAY)
+    observed = observed.reshape(n_days, SAMPLES_PER_DAY)
+    day_of_reading = ((t - first_day_s) // _DAY_S).astype(np.int64)
+    day0 = (_EPOCH + _dt.timedelta(seconds=first_day_s)).date()
+    days: list[OccupancyDay] = []
+    for d in range(n_days):
+        frac = float(observed[d].mean())
+        if frac == 0.0 or (frac < 1.0 and not partial_days):
+            continue
+        used = np.unique(f[day_of_reading == d])
+        if used.size == 0:  # covered only by a reading held over midnight
+            used = np.unique(f[day_of_reading == d - 1])[-1:]
+        days.append(
+            OccupancyDay(
+                space_id=space,
+                date=day0 + _dt.timedelta(days=d),
+                bits=bits[d],
+                source="+".join(sources[i] for i in used),
+                generated=False,
+                observed_fraction=frac,
+                gaps=gap_ranges(observed[d]) if frac < 1.0 else (),
+            )
+        )
+    return days
+
+
+def _as_list(paths: PathLike | Iterable[PathLike]) -> list[PathLike]:
+    if isinstance(paths, (str, os.PathLike, Traversable)):
+        return [paths]
+    return list(paths)
+
+
+# ---------------------------------------------------------------------------- loaders
+
+
+def load_uci(
+    paths: PathLike | Iterable[PathLike] | None = None,
+    *,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    partial_days: bool = False,
+) -> list[OccupancyDay]:
+    """Load the UCI Occupancy Detection data set as 30-s occupancy strings.
+
+    Parameters
+    ----------
+    paths : path or iterable of paths, optional
+        UCI files (``datatest.txt``, ``datatraining.txt``, ``datatest2.txt``). All are
+        the same room and are merged in the order given; they must not overlap in
+        time. Default: the three shipped copies, in time order.
+    max_gap_s : float
+        Gaps between readings up to this length are bridged by holding [s].
+    partial_days : bool
+        Also return days not fully covered (with ``gaps``); default whole days only.
+
+    Returns
+    -------
+    list of OccupancyDay
+        One per calendar day, space ``"uci-occupancy-detection"``. With the shipped
+        files: 12 whole days, 2015-02-03 and 2015-02-05..09 and 2015-02-12..17, of which
+        8 are weekdays (plus 5 partial days with ``partial_days=True``).
+
+    Notes
+    -----
+    Columns ``"date","Temperature","Humidity","Light","CO2","HumidityRatio",
+    "Occupancy"``; each data row starts with an extra, quoted row number that has no
+    header (R ``write.table`` style), which is dropped. Only ``date`` and ``Occupancy``
+    are used. Samples are ~1 min apart (59–61 s), so each reading fills two 30-s slots.
+
+    Data: L. M. Candanedo, V. Feldheim, "Accurate occupancy detection of an office room
+    from light, temperature, humidity and CO2 measurements using statistical learning
+    models", Energy and Buildings 112 (2016) 28–39, doi:10.1016/j.enbuild.2015.11.071;
+    UCI Machine Learning Repository dataset 357, CC BY 4.0.
+    """
+    if paths is None:
+        files: list[PathLike] = [data_path("uci-occupancy-detection", n) for n in UCI_FILES]
+    else:
+        files = _as_list(paths)
+    series: dict[str, _Series] = {}
+    for i, p in enumerate(files):
+        _read_rows(
+            p, time_col="date", value_col="Occupancy", space_col=None,
+            default_space="uci-occupancy-detection", row_number_column=True,
+            file_idx=i, series=series,
+        )
+    sources = [_source_label(p, "uci-occupancy-detection") for p in files]
+    out: list[OccupancyDay] = []
+    for space, s in series.items():
+        out += _series_to_days(space, s, sources, max_gap_s=max_gap_s, partial_days=partial_days)
+    return out
+
+
+def load_arup(
+    path: PathLike | None = None,
+    *,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    partial_days: bool = False,
+) -> list[OccupancyDay]:
+    """Load the Arup desk PIR file as 30-s occupancy strings.
+
+    Parameters
+    ----------
+    path : path, optional
+        CSV with columns ``time,name,time,value,dayofweek,hour,Occupancy_State``.
+        Default: the shipped ``occupancy_train_d1motion.csv``.
+    max_gap_s : float
+        Gaps between readings up to this length are bridged by holding [s].
+    partial_days : bool
+        Also return days not fully covered (with ``gaps``); default whole days only.
+
+    Returns
+    -------
+    list of OccupancyDay
+        One per calendar day, space ``"arup-desk/<name>"``. With the shipped file
+        (2017-02-01..28): 25 whole days, 18 of them weekdays; 2017-02-15 (41-min gap),
+        2017-02-20 (24-min gap) and 2017-02-25 (7.6-h gap) are partial.
+
+    Notes
+    -----
+    Occupancy is the raw PIR reading ``value`` (0/1 per minute). ``Occupancy_State``
+    is *not* used: it is a model's inference from the PIR signal, not ground truth.
+    The first of the two ``time`` columns is used. A PIR sensor reports motion, not
+    presence: a seated occupant often produces minutes without motion, so these strings
+    have many short "absences" and a lower occupied fraction than true presence.
+
+    Data: arupiot/smarter_environments, MIT licence.
+    """
+    file = data_path("arup-desk", ARUP_FILE) if path is None else path
+    series: dict[str, _Series] = {}
+    _read_rows(
+        file, time_col="time", value_col="value", space_col="name",
+        default_space="", row_number_column=False, file_idx=0, series=series,
+    )
+    sources = [_source_label(file, "arup-desk")]
+    out: list[OccupancyDay] = []
+    for name, s in series.items():
+        out += _series_to_days(
+            f"arup-desk/{name}", s, sources, max_gap_s=max_gap_s, partial_days=partial_days
+        )
+    return out
+
+
+def load_generic_csv(
+    path: PathLike,
+    *,
+    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    partial_days: bool = False,
+    timestamp_column: str = "timestamp",
+    space_column: str = "space_id",
+    occupied_column: str = "occupied",
+) -> list[OccupancyDay]:
+    """Load a CSV in the generic ThermalSim occupancy format (module docstring).
+
+    Parameters
+    ----------
+    path : path
+        The CSV file.
+    max_gap_s : float
+        Gaps between readings up to this length are bridged by holding [s]; must be at
+        least the sampling period.
+    partial_days : bool
+        Also return days not fully covered (with ``gaps``); default whole days only.
+    timestamp_column, space_column, occupied_column : str
+        Column names, if the file uses others.
+
+    Returns
+    -------
+    list of OccupancyDay
+        Per space (in order of first appearance), one per calendar day.
+    """
+    series: dict[str, _Series] = {}
+    _read_rows(
+        path, time_col=timestamp_column, value_col=occupied_column, space_col=space_column,
+        default_space="", row_number_column=False, file_idx=0, series=series,
+    )
+    sources = [_source_label(path, None)]
+    out: list[OccupancyDay] = []
+    for space, s in series.items():
+        out += _series_to_days(space, s, sources, max_gap_s=max_gap_s, partial_days=partial_days)
+    return out
