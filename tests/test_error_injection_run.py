@@ -50,3 +50,19 @@ def test_no_candidate_is_a_clear_error(make_scenario):
     sc = load_scenario(make_scenario("e5", hours=0.5, error=5.0))
     with pytest.raises(NoCandidateError, match="5 % ± 1 pp"):
         OccupancyCore(sc, sc.run_id)
+
+
+def test_weather_forecast_error_reaches_the_controller_only(make_scenario, tmp_path):
+    import dataclasses
+
+    from thermalsim.services.weather.core import WeatherCore
+
+    sc = load_scenario(make_scenario("wx", hours=2.0))
+    noisy = dataclasses.replace(sc, forecast_uncertainty="high")
+    clean_core, noisy_core = WeatherCore(sc, "r"), WeatherCore(noisy, "r")
+    np.testing.assert_array_equal(clean_core.actual_c, noisy_core.actual_c)       # the plant's weather is real
+    f0, f1 = clean_core.forecast(120), noisy_core.forecast(120)
+    assert np.abs(f1 - f0).max() > 0.01                                            # the forecast is not
+    np.testing.assert_array_equal(f1, WeatherCore(noisy, "r").forecast(120))     # seeded: reproducible
+    np.testing.assert_allclose(clean_core.forecast(120)[:6].mean(),
+                               clean_core.actual_c[120:240].mean(), atol=1e-9)      # perfect forecast = interval means

@@ -15,6 +15,7 @@ from thermalsim.protocols import WeatherActual, WeatherForecast
 from thermalsim.runtime.core import Outbound, ServiceCore
 from thermalsim.scenario import TICK_S, Scenario
 from thermalsim.weather import bundled_weather, forecast_means, temperature_at_ticks
+from thermalsim.weather.forecast_error import apply_forecast_error, forecast_error_rng
 
 
 class WeatherCore(ServiceCore):
@@ -43,9 +44,10 @@ class WeatherCore(ServiceCore):
         values = self.forecast_grid_c[j:j + self.sc.horizon_steps].copy()
         level = self.sc.forecast_uncertainty
         if level != "none":
-            from thermalsim.weather.forecast_error import temperature_forecast_error
-            rng = np.random.default_rng(self.sc.seed + tick * TICK_S)
-            values = values + temperature_forecast_error(self.sc.horizon_steps, level, rng)
+            # BOPTEST: the error path is regenerated each hour, seeded by seed + the hour's time
+            t_s = tick * TICK_S
+            rng = forecast_error_rng(self.sc.seed, t_s)
+            values = apply_forecast_error(values, level, rng, step_s=self.step_s, start_offset_s=t_s % 3600)
         return values
 
     def release(self, tick: int) -> list[Outbound]:
