@@ -178,3 +178,27 @@ def test_malformed_messages_are_rejected_and_the_run_continues(make_scenario, tm
     assert {"logger", "plant", "controller"} <= sources
     # every data message is exactly what the clean run produced: nothing was corrupted
     assert _data(read_recording(res.mcap_path)[0]) == _data(read_recording(clean)[0])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_sigint_stops_everything_and_finishes_the_recording(make_scenario, tmp_path, sig):
+    name = f"stop-{sig.name.lower()}"
+    path = make_scenario(name, hours=24.0)
+    sc = load_scenario(path)
+    out = tmp_path / "out"
+    proc = _run_cli(path, out)
+    _pids_of(out / f"{sc.run_id}.logs")
+    time.sleep(1.0)
+    pids = _service_pids(name)
+    assert len(pids) == 11
+    proc.send_signal(sig)
+    proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    time.sleep(0.3)
+    assert not any(_alive(p) for p in pids.values())
+    finished = out / f"{sc.run_id}.interrupted.mcap"
+    assert finished.exists() and not (out / f"{sc.run_id}.mcap").exists()
+    messages, meta, was_finished = read_recording(finished)
+    assert was_finished and meta["run_status"]["status"] == "interrupted"
+    run = load_run(finished)
+    assert 0 < run.n_ticks < sc.n_ticks and not run.complete
