@@ -14,10 +14,12 @@ The scheme therefore linearises in the flow V only:
 * mixed air  m in segment[T_ex + r_min (T_ret - T_ex), T_ex + r_max (T_ret - T_ex)]: with the
   sign sigma of (T_ret - T_ex) taken from the iterate this is two linear inequalities (exact on
   that side; a restriction, never a relaxation, if the sign would flip);
-* fan power k_f V^2 stays a convex quadratic objective term (HiGHS QP);
+* fan power k_f V^2 (convex) as the maximum of tangents at fixed flows plus one tangent at the
+  iterate - exact at the iterate; an LP instead of a QP because HiGHS's QP solver took ~0.2 s per
+  subproblem here against ~5 ms for a warm-started dual simplex LP;
 * comfort and room limits get L1-penalised slacks, so every subproblem is feasible.
 
-Each subproblem is a convex QP with a box trust region on V, u and m. A step is accepted only if
+Each subproblem is an LP with a box trust region on V, u and m. A step is accepted only if
 it lowers the merit function evaluated on the TRUE model (``problem.evaluate``: composed 30-s
 dynamics, exact power with the best r, exact penalties); the radius shrinks on rejection or poor
 agreement and grows on very good agreement. After convergence a final "polish" LP fixes V at the
@@ -41,6 +43,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import highspy
 import numpy as np
 import pyomo.environ as pyo
 from pyomo.contrib.solver.solvers.highs import Highs
@@ -49,6 +52,8 @@ from thermalsim.control.mpc.dynamics import interval_map
 from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, best_mixing, evaluate, room_flows
 from thermalsim.physics.comfort import P1
 
+#: Fixed tangent points of the fan-power outer approximation [m^3/s]; one more moves with the iterate.
+FAN_TANGENTS_M3_S: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 3.0)
 BIG = 1.0e4   # inactive-row bound [K]; HiGHS treats |x| >= 1e20 as infinite, 1e4 keeps the row harmless
 
 
@@ -61,13 +66,15 @@ class ScpOptions:
     radius_min: float = 1e-4
     radius_max: float = 4.0
     u_scale_k_per_m3_s: float = 20.0   # K of u / m per m^3/s of trust radius
+    u_radius_floor_k: float = 0.0      # smallest trust radius on u and m [K]
     accept_ratio: float = 0.1
     good_ratio: float = 0.75
-    tol_rel: float = 1e-6              # stop when the predicted decrease < tol_rel * |merit| + tol_abs
+    tol_rel: float = 1e-5              # stop when the predicted decrease < tol_rel * |merit| + tol_abs
     tol_abs: float = 1e-7
     time_budget_s: float = 20.0
     update: str = "direct"             # "direct" | "pyomo"
     polish: bool = True
+    polish_every: bool = False         # exact fixed-flow LP after every accepted step
 
 
 @dataclass
@@ -99,6 +106,7 @@ class ScpMpcSolver:
         self.zone_channels = [list(z) for z in structure.zone_channels]
         self.room_channel = structure.room_channel()
         self.share = structure.room_share()
+        self.debug = False
         t0 = time.perf_counter()
         self._build()
         self.build_s = time.perf_counter() - t0
@@ -131,6 +139,8 @@ class ScpMpcSolver:
         m.tmax = pyo.Param(**mut)
         m.Mc = pyo.Param(**mut)
         m.Ml = pyo.Param(**mut)
+        m.NT = pyo.Set(initialize=range(len(FAN_TANGENTS_M3_S) + 1))
+        m.vtan = pyo.Param(m.K, m.NT, **mut)
         m.zlo = pyo.Param(range(len(self.zone_channels)), m.K, **mut)
         m.zhi = pyo.Param(range(len(self.zone_channels)), m.K, **mut)
         # --- variables ---
@@ -141,6 +151,7 @@ class ScpMpcSolver:
         m.mx = pyo.Var(m.K, bounds=lambda mm, k: (mm.mlb[k], mm.mub[k]))
         m.qh = pyo.Var(m.K, bounds=(0.0, None))
         m.qc = pyo.Var(m.K, bounds=(0.0, None))
+        m.pf = pyo.Var(m.K, bounds=(0.0, None))
         m.S = pyo.Var(m.J, m.K, bounds=lambda mm, j, k: (mm.slb[j, k], mm.sub[j, k]))
         m.w = pyo.Var(m.J, m.K, bounds=lambda mm, j, k: (0.0, mm.wub[j, k]))
         m.E = pyo.Set(initialize=(0, 1))
@@ -167,6 +178,9 @@ class ScpMpcSolver:
             mm.vbar[k] * mm.u[k] - mm.vbar[k] * mm.mx[k] + mm.dum[k] * vtot[k]) >= -mm.gh[k] * mm.vbar[k] * mm.dum[k])
         m.cool = pyo.Constraint(m.K, rule=lambda mm, k: mm.qc[k] - mm.gc[k] * (
             mm.vbar[k] * mm.mx[k] - mm.vbar[k] * mm.u[k] - mm.dum[k] * vtot[k]) >= mm.gc[k] * mm.vbar[k] * mm.dum[k])
+        # fan power k_f V^2 as the max of tangents (fixed points + one at the iterate): exact at the iterate
+        m.fan = pyo.Constraint(m.K, m.NT, rule=lambda mm, k, i: (
+            mm.pf[k] - 2.0 * mm.kf[k] * mm.vtan[k, i] * vtot[k] >= -mm.kf[k] * mm.vtan[k, i] * mm.vtan[k, i]))
         m.comfLo = pyo.Constraint(m.J, m.K, m.E, rule=lambda mm, j, k, e: (
             mm.T[j, k + e] + mm.D[j, k + e] - mm.w[j, k] / P1 + mm.scl[j, k, e] >= mm.clo[j, k]))
         m.comfHi = pyo.Constraint(m.J, m.K, m.E, rule=lambda mm, j, k, e: (
@@ -178,9 +192,10 @@ class ScpMpcSolver:
         multi = [z for z, ch in enumerate(self.zone_channels) if len(ch) > 1]
         m.zone = pyo.Constraint(multi, m.K, rule=lambda mm, z, k: pyo.inequality(
             mm.zlo[z, k], sum(mm.V[c, k] for c in self.zone_channels[z]), mm.zhi[z, k]))
+        # expanded products: the persistent HiGHS interface rejects param * (sum with a quadratic)
         m.obj = pyo.Objective(expr=sum(
-            m.dt[k] * (m.qh[k] + m.qc[k] + m.kf[k] * vtot[k] * vtot[k] + sum(m.qhe[j] * m.S[j, k] for j in J))
-            for k in K) + m.Mc * sum(m.scl[j, k, e] + m.sch[j, k, e] for j in J for k in K for e in (0, 1))
+            m.dt[k] * m.qh[k] + m.dt[k] * m.qc[k] + m.dt[k] * m.pf[k]
+            + sum((m.dt[k] * m.qhe[j]) * m.S[j, k] for j in J) for k in K) + m.Mc * sum(m.scl[j, k, e] + m.sch[j, k, e] for j in J for k in K for e in (0, 1))
             + m.Ml * sum(m.sl[j, p] for j in J for p in range(1, h + 1)), sense=pyo.minimize)
         self.model = m
         self.solver = Highs()
@@ -190,6 +205,10 @@ class ScpMpcSolver:
         self._set_pyomo_defaults()
         self.solver.set_instance(m)
         self.highs = self.solver._solver_model          # the persistent highspy.Highs instance
+        self.highs.setOptionValue("output_flag", False)
+        # Devex pricing: after the coefficient updates of an SCP step the dual steepest-edge
+        # weights would be recomputed from scratch (~50 ms here); Devex re-solves in ~5 ms.
+        self.highs.setOptionValue("simplex_dual_edge_weight_strategy", 1)
         self._index_maps()
 
     def _set_pyomo_defaults(self) -> None:
@@ -238,6 +257,7 @@ class ScpMpcSolver:
             "limThi": row(m.limThi, [(j, p) for j in range(n) for p in range(1, h + 1)]),
             "limOlo": row(m.limOlo, [(j, p) for j in range(n) for p in range(1, h + 1)]),
             "limOhi": row(m.limOhi, [(j, p) for j in range(n) for p in range(1, h + 1)]),
+            "fan": row(m.fan, [(k, i) for k in range(h) for i in range(len(FAN_TANGENTS_M3_S) + 1)]),
             "zone": row(m.zone, [(z, k) for z, ch in enumerate(self.zone_channels) if len(ch) > 1 for k in range(h)]),
         }
         self.ix["T_room"] = [self.ix["T_all"].reshape(n, h + 1)[:, k] for k in range(h)]
@@ -275,7 +295,9 @@ class ScpMpcSolver:
         else:
             v_lo = np.maximum(c_lo, vbar_c - radius)
             v_hi = np.minimum(c_hi, vbar_c + radius)
-            du = radius * self.opt.u_scale_k_per_m3_s
+            # u and m enter linearly for fixed V: their model error is only (V - Vbar)(u - ubar), so
+            # their radius keeps a floor instead of shrinking with the flow radius
+            du = max(radius * self.opt.u_scale_k_per_m3_s, self.opt.u_radius_floor_k)
             u_lo = np.maximum(u_lo, ub - du)
             u_hi = np.minimum(u_hi, ub + du)
             m_lo, m_hi = it["mx"] - du, it["mx"] + du
@@ -292,7 +314,10 @@ class ScpMpcSolver:
                 zhi.append(np.full(h, pb.zone_max_flow_m3_s[z]))
         gh = pb.ahu_rho_sigma / pb.eta_heating
         gc = pb.ahu_rho_sigma / pb.eta_cooling
-        return dict(
+        vtan = np.empty((h, len(FAN_TANGENTS_M3_S) + 1))
+        vtan[:, :-1] = FAN_TANGENTS_M3_S
+        vtan[:, -1] = vtot
+        return dict(vtan=vtan, 
             phi=mp.phi, psi=mp.psi, gu=mp.g_u, gs=mp.g_s, gv=gv, c0=c0, bn=mp.b_n, ls=mp.l_s, lc=mp.l_c,
             T0=np.asarray(pb.t0_c, float), D0=np.zeros(n) if pb.single_region else np.asarray(pb.delta0_k, float),
             v_lo=v_lo, v_hi=v_hi, u_lo=u_lo, u_hi=u_hi, m_lo=m_lo, m_hi=m_hi, hold_lo=hold_lo, hold_hi=hold_hi,
@@ -318,6 +343,7 @@ class ScpMpcSolver:
                 pd.value = float(np.broadcast_to(arr, (h,))[k] if np.ndim(arr) else arr)
         for name in ("phi", "psi", "gu", "gs", "gv", "c0", "bn", "ls", "lc", "clo", "chi"):
             put2(getattr(m, name), x[name])
+        put2(m.vtan, x["vtan"])
         put2(m.slb, np.zeros((n, h)))
         put2(m.sub, x["s_ub"])
         put2(m.wub, x["w_ub"])
@@ -418,6 +444,17 @@ class ScpMpcSolver:
             for cv in vch[:, k].tolist():
                 cc(rH[k], cv, -gh * dm)
                 cc(rC[k], cv, gc * dm)
+        # fan tangents: pf - 2 kf vt V >= -kf vt^2
+        kf = float(x["kf"])
+        vt = x["vtan"]
+        nt = vt.shape[1]
+        rF = ix["fan"].tolist()
+        for k in range(h):
+            for i in range(nt):
+                cf = -2.0 * kf * float(vt[k, i])
+                for cv in vch[:, k].tolist():
+                    cc(rF[k * nt + i], cv, cf)
+        hs.changeRowsBounds(h * nt, ix["fan"], (-kf * vt * vt).ravel(), np.full(h * nt, np.inf))
         hs.changeRowsBounds(h, ix["heat"], -gh * vbar * dum, inf_h)
         hs.changeRowsBounds(h, ix["cool"], gc * vbar * dum, inf_h)
 
@@ -455,13 +492,20 @@ class ScpMpcSolver:
         s = np.clip(np.asarray(plan.heater_duty, float), 0.0, s_ub)
         return Plan(v, u, s)
 
-    def _run_qp(self) -> tuple[bool, str, float]:
+    def _run_qp(self, time_left_s: float = 1e9) -> tuple[bool, str, float]:
+        self.highs.setOptionValue("time_limit", max(float(time_left_s), 1e-3))
         t0 = time.perf_counter()
         self.highs.run()
         st = self.highs.getModelStatus()
         dt = time.perf_counter() - t0
-        import highspy
         ok = st == highspy.HighsModelStatus.kOptimal
+        if not ok:
+            # numerical trouble after many in-place updates: drop the basis and re-solve once
+            self.highs.clearSolver()
+            self.highs.run()
+            st = self.highs.getModelStatus()
+            ok = st == highspy.HighsModelStatus.kOptimal
+            dt = time.perf_counter() - t0
         return ok, str(st), dt
 
     def _read(self, pb: MpcProblem) -> tuple[dict[str, np.ndarray], float]:
@@ -472,6 +516,21 @@ class ScpMpcSolver:
                    w=sol[ix["w"]].reshape(n, h), mx=sol[ix["mx"]], T=sol[ix["T_all"]].reshape(n, h + 1),
                    D=sol[ix["D_all"]].reshape(n, h + 1))
         return out, float(self.highs.getInfo().objective_function_value)
+
+    def _polish(self, pb: MpcProblem, it: dict, merit: float) -> tuple[dict, float, float]:
+        """Exact LP in (u, m, S, w, states) for the iterate's fixed flows; keep it if not worse."""
+        x = self._numbers(pb, it, None)
+        if self.opt.update == "direct":
+            self._push_direct(x, False)
+        else:
+            self._push_pyomo(x)
+        ok, _, dt = self._run_qp()
+        if ok:
+            sol, _ = self._read(pb)
+            cand = self._iterate_from_plan(pb, Plan(it["V"], sol["u"], sol["S"]))
+            if cand["ev"].objective <= merit + 1e-9 * max(1.0, abs(merit)):
+                return cand, cand["ev"].objective, dt
+        return it, merit, dt
 
     def solve(self, pb: MpcProblem, warm: Plan | None = None) -> ScpResult:
         """Solve one instance; ``warm`` is the initial iterate (e.g. the previous plan shifted)."""
@@ -501,7 +560,7 @@ class ScpMpcSolver:
             else:
                 self._push_pyomo(x)
             first = False
-            ok, st, dt = self._run_qp()
+            ok, st, dt = self._run_qp(o.time_budget_s - (time.perf_counter() - t_start))
             highs_s += dt
             n_qp += 1
             if not ok:
@@ -518,10 +577,17 @@ class ScpMpcSolver:
             cand = self._iterate_from_plan(pb, Plan(sol["V"], sol["u"], sol["S"]))
             actual = merit - cand["ev"].objective
             ratio = actual / predicted
+            if self.debug:
+                print(f"it {k_it} radius {radius:.4g} pred {predicted:.4g} act {actual:.4g} ratio {ratio:.3f} "
+                      f"dV {np.max(np.abs(sol['V'] - it['V'])):.3g} du {np.max(np.abs(sol['u'] - it['u'])):.3g}")
             if ratio >= o.accept_ratio:
                 step = max(np.max(np.abs(sol["V"] - it["V"])), 0.0)
                 it, merit = cand, cand["ev"].objective
                 history.append(merit)
+                if o.polish_every:
+                    it, merit, dt = self._polish(pb, it, merit)
+                    highs_s += dt
+                    n_qp += 1
                 if ratio >= o.good_ratio and step >= 0.9 * radius:
                     radius = min(2.0 * radius, o.radius_max)
                 elif ratio < 0.25:
@@ -532,20 +598,10 @@ class ScpMpcSolver:
                 status = "ok"
                 break
         if o.polish and not status.startswith("solver-error"):
-            x = self._numbers(pb, it, None)
-            if o.update == "direct":
-                self._push_direct(x, first)
-            else:
-                self._push_pyomo(x)
-            ok, st, dt = self._run_qp()
+            it, merit, dt = self._polish(pb, it, merit)
             highs_s += dt
             n_qp += 1
-            if ok:
-                sol, _ = self._read(pb)
-                cand = self._iterate_from_plan(pb, Plan(it["V"], sol["u"], sol["S"]))
-                if cand["ev"].objective <= merit + 1e-9 * max(1.0, abs(merit)):
-                    it, merit = cand, cand["ev"].objective
-                    history.append(merit)
+            history.append(merit)
         plan = Plan(it["V"], it["u"], it["S"], recirc=it["ev"].recirc, fan_effect_pmv=it["ev"].fan_effect_pmv)
         return ScpResult(plan=plan, evaluation=it["ev"], status=status, iterations=k_it, qp_solves=n_qp,
                          wall_s=time.perf_counter() - t_start, highs_s=highs_s, history=history)
