@@ -8,7 +8,7 @@ Rule (documented in docs/spot.md; the paper gives none beyond "reacts to occupan
   inverse on the monotone branch, v <= P2/(2 P3) ~ 1.21 m/s); else off.
 * heater (winter): duty = clip(S_ss + K_p (T_set - T_oc), 0, 1), where T_set is the lower band
   edge plus a margin and S_ss = (alpha_in (T_set - T_un) - Q_oc) / Q_he is the duty whose
-  steady occupied-region offset (Eq. 5 at rest) reaches T_set; K_p = 0.5 per K adds a boost
+  steady occupied-region offset (Eq. 5 at rest) reaches T_set; K_p = 3 per K adds a boost
   while T_oc is below target (the heater acts through C_oc/alpha_in ~ 23 min).
 
 Margins: 0.25 K (the PMV equivalent P1 * 0.25 for the fan) so the device does not ride the edge.
@@ -23,7 +23,7 @@ from thermalsim.runtime.core import Outbound, ServiceCore
 from thermalsim.scenario import TICK_S, Scenario
 
 SPOT_MARGIN_K = 0.25
-HEATER_GAIN_PER_K = 0.5
+HEATER_GAIN_PER_K = 3.0
 
 
 def fan_speed(t_oc_c: float, pmv_high: float, margin_k: float = SPOT_MARGIN_K) -> float:
