@@ -1,8 +1,9 @@
 """Coordinator: starts the run when every service is present, releases ticks in lockstep and
 stops (or aborts) the run.
 
-Tick k is released only after every service has published ``done`` for tick k-1 (the logger
-included, so the recording never lags behind). A service whose liveliness token disappears
+Tick k is released only after every simulation service has published ``done`` for tick k-1;
+the logger may lag by at most ``logger_lag_ticks`` (it writes each tick sorted by topic, so
+its lag never changes the recording) and has written every tick before the run stops. A service whose liveliness token disappears
 (crash, ``kill -9``: reported by Zenoh within about 0.5 s) aborts the run at once, naming the
 service; every service then stops and the logger finishes its MCAP as 'aborted'.
 """
@@ -37,7 +38,7 @@ class CoordinatorResult:
 
 class Coordinator:
     def __init__(self, sc: Scenario, run_id: str, bus: ZenohBus, *, ready_timeout_s: float = 90.0,
-                 tick_timeout_s: float = 600.0, progress: bool = True):
+                 tick_timeout_s: float = 600.0, progress: bool = True, logger_lag_ticks: int = 40):
         self.sc = sc
         self.topics = Topics(run_id)
         self.bus = bus
@@ -46,6 +47,8 @@ class Coordinator:
         self.tick_timeout_s = tick_timeout_s
         self.progress = progress
         self.alive: set[str] = set()
+        self.logger_lag_ticks = logger_lag_ticks
+        self.logger_done = -1
 
     def _publish(self, suffix: str, msg: object) -> None:
         self.bus.publish(self.topics.key(suffix), encode(msg))
@@ -110,20 +113,32 @@ class Coordinator:
             self._control(0, "start", "all services ready")
             n = self.sc.n_ticks
             bar = tqdm(total=n, desc=f"{self.sc.name}", unit="tick", disable=not self.progress, mininterval=0.5)
+            sim_services = [s for s in self.planned if s != "logger"]
             for k in range(n):
                 self._publish("clock/tick", Tick(run_id=t.run_id, tick=k, sim_time_s=k * TICK_S, source=COORDINATOR,
                                                  n_ticks=n))
                 done: set[str] = set()
                 deadline = time.monotonic() + self.tick_timeout_s
-                while len(done) < len(self.planned):
+                while len(done) < len(sim_services) or self.logger_done < k - self.logger_lag_ticks:
                     got = self._events(0.1)
-                    if got and isinstance(got[1], ServiceDone) and got[1].tick == k:
-                        done.add(got[1].source)
+                    if got and isinstance(got[1], ServiceDone):
+                        msg = got[1]
+                        if msg.source == "logger":
+                            self.logger_done = max(self.logger_done, msg.tick)
+                        elif msg.tick == k:
+                            done.add(msg.source)
                     if time.monotonic() > deadline:
                         raise RunAborted(f"tick {k}: no 'done' after {self.tick_timeout_s:.0f} s from "
-                                         f"{sorted(set(self.planned) - done)}")
+                                         f"{sorted(set(sim_services) - done) or ['logger']}")
                 bar.update(1)
             bar.close()
+            deadline = time.monotonic() + self.tick_timeout_s
+            while self.logger_done < n - 1:            # the recording is complete before 'stop'
+                got = self._events(0.1)
+                if got and isinstance(got[1], ServiceDone) and got[1].source == "logger":
+                    self.logger_done = max(self.logger_done, got[1].tick)
+                if time.monotonic() > deadline:
+                    raise RunAborted(f"logger has written only {self.logger_done + 1} of {n} ticks")
             self._control(n, "stop", "all ticks done")
             self._wait_exit(30.0)
             return CoordinatorResult("complete", "", n, time.monotonic() - t0)
@@ -132,6 +147,10 @@ class Coordinator:
             self._control(k, "abort", str(exc))
             self._wait_exit(15.0)
             return CoordinatorResult("aborted", str(exc), k, time.monotonic() - t0)
+        except KeyboardInterrupt as exc:
+            self._control(k, "abort", f"interrupted ({exc})")
+            self._wait_exit(10.0)
+            raise
         except BaseException as exc:
             self._control(k, "abort", f"coordinator stopped: {type(exc).__name__} {exc}")
             self._wait_exit(10.0)

@@ -66,6 +66,8 @@ class LoggerCore(ServiceCore):
 
     # The logger keeps raw bytes, so the shell hands it (suffix, msg, raw).
     def accept_raw(self, suffix: str, msg: Any, raw: bytes) -> None:
+        if getattr(msg, "source", None) == self.name:
+            return  # our own done messages come back through the '**' subscription
         k = int(msg.tick)
         if k <= self.written_through:
             log.warning("late message on %s for tick %d (already written); recording it at tick %d",
@@ -80,8 +82,6 @@ class LoggerCore(ServiceCore):
             return  # lifecycle/handshake: recorded as run_status metadata at finish
         else:
             self.counts[(msg.source, k)] += 1
-        if name == "thermalsim.ServiceDone" and msg.source == self.name:
-            return
         self.pending[k].append((suffix, type(msg), raw, msg.sim_time_s))
 
     def record_rejected(self, suffix: str, reason: str) -> None:

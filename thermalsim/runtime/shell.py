@@ -113,7 +113,19 @@ class ServiceRunner:
             run_id=t.run_id, tick=0, sim_time_s=0, source=core.name, role=core.role, protocol_version=PROTOCOL_VERSION))
         log.info("%s: ready (%d peers present)", core.name, len(alive))
 
+    def _try_step_logger(self) -> None:
+        """The logger may run behind the clock: write every complete tick, in order."""
+        core = self.core
+        while core.ready(core.written_through + 1):  # type: ignore[attr-defined]
+            k = core.written_through + 1  # type: ignore[attr-defined]
+            core.step(k)
+            self.publish(f"svc/{core.name}/done", ServiceDone(
+                run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=core.name, n_published=0))
+
     def _try_step(self) -> None:
+        if self.is_logger:
+            self._try_step_logger()
+            return
         k = self.current
         if k is None or self.stepped or not self.core.ready(k):
             return
@@ -158,6 +170,8 @@ class ServiceRunner:
                 return None
             if self.is_logger:
                 self.core.accept_raw(suffix, msg, ev.payload)  # type: ignore[attr-defined]
+                self.current = msg.tick
+                return None
             self.current, self.stepped, self.published = msg.tick, False, 0
             self.wait_start = time.monotonic()
             for rep in self.deferred_errors:
@@ -172,7 +186,9 @@ class ServiceRunner:
         elif isinstance(msg, RunControl):
             if msg.kind in ("stop", "abort"):
                 log.info("%s: run %s (%s)", self.core.name, msg.kind, msg.reason)
-                return "complete" if msg.kind == "stop" else "aborted"
+                if msg.kind == "stop":
+                    return "complete"
+                return "interrupted" if msg.reason.startswith("interrupted") else "aborted"
             return None
         elif self.is_logger:
             self.core.accept_raw(suffix, msg, ev.payload)  # type: ignore[attr-defined]
@@ -197,7 +213,8 @@ class ServiceRunner:
                 if status:
                     return status
             self._try_step()
-            if self.current is not None and not self.stepped and time.monotonic() - self.wait_start > self.input_timeout_s:
+            if (not self.is_logger and self.current is not None and not self.stepped
+                    and time.monotonic() - self.wait_start > self.input_timeout_s):
                 missing = self.core.inbox.missing(self.core.required(self.current), self.current)
                 raise TimeoutError(f"{self.core.name}: tick {self.current}: inputs missing after "
                                    f"{self.input_timeout_s:.0f} s: {missing}")
