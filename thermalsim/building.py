@@ -88,8 +88,10 @@ class Building:
         return np.array(out, dtype=float)
 
 
-def _get(table: Mapping[str, Any], key: str, kind: type | tuple[type, ...], path: Path | str | None,
-         field_path: str, default: Any = ...) -> Any:
+def toml_value(table: Mapping[str, Any], key: str, kind: type, path: Path | str | None, field_path: str,
+               default: Any = ...) -> Any:
+    """``table[key]`` checked to be of ``kind`` (ints accepted for floats; bools never for
+    numbers; NaN refused), or ``default`` when absent; ConfigError naming file and field."""
     if key not in table:
         if default is ...:
             raise ConfigError(path, field_path, "is required but missing")
@@ -97,9 +99,14 @@ def _get(table: Mapping[str, Any], key: str, kind: type | tuple[type, ...], path
     value = table[key]
     if kind is float and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
-        raise ConfigError(path, field_path, f"must be of type {getattr(kind, '__name__', kind)}, got {value!r}")
+    if (isinstance(value, bool) and kind is not bool) or not isinstance(value, kind):
+        raise ConfigError(path, field_path, f"must be of type {kind.__name__}, got {value!r}")
+    if kind is float and value != value:
+        raise ConfigError(path, field_path, "must not be NaN")
     return value
+
+
+_get = toml_value   # short local name
 
 
 def _params(table: Mapping[str, Any], base: PhysicalParams, path: Path | str | None, field_path: str) -> PhysicalParams:

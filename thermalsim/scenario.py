@@ -13,7 +13,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping
 
-from thermalsim.building import Building, ConfigError, load_building
+from thermalsim.building import Building, ConfigError, load_building, toml_value as _val
 from thermalsim.physics.comfort import SEASON_BANDS_C, ComfortBand
 
 TICK_S = 30
@@ -92,23 +92,6 @@ def _t(doc: Mapping[str, Any], name: str, path: str) -> Mapping[str, Any]:
     if not isinstance(t, Mapping):
         raise ConfigError(path, name, "must be a table")
     return t
-
-
-def _val(t: Mapping[str, Any], key: str, kind: type, path: str, fp: str, default: Any = ...) -> Any:
-    if key not in t:
-        if default is ...:
-            raise ConfigError(path, fp, "is required but missing")
-        return default
-    v = t[key]
-    if kind is float and isinstance(v, int) and not isinstance(v, bool):
-        v = float(v)
-    if isinstance(v, bool) and kind is not bool:
-        raise ConfigError(path, fp, f"must be {kind.__name__}, got {v!r}")
-    if not isinstance(v, kind):
-        raise ConfigError(path, fp, f"must be {kind.__name__}, got {v!r}")
-    if kind is float and v != v:
-        raise ConfigError(path, fp, "must not be NaN")
-    return v
 
 
 def _known(t: Mapping[str, Any], allowed: set[str], path: str, table: str) -> None:
