@@ -63,3 +63,27 @@ def test_campaign_runs_and_resumes(tmp_path):
     t2 = run_campaign(c, tmp_path / "out", progress=False)      # resumes: nothing re-run
     assert {p: p.stat().st_mtime for p in (tmp_path / "out").rglob("run.mcap")} == mtimes
     pd.testing.assert_frame_equal(t1[["key", "ener_tot_kwh"]], t2[["key", "ener_tot_kwh"]])
+
+
+def test_claims_on_hand_made_tables():
+    from thermalsim.campaign.claims import claims_markdown, evaluate_claims
+
+    def table(season_energy: float) -> pd.DataFrame:
+        rows = []
+        for ctrl, spot, e0, d0, spread in [("schedule", False, 1.5, 60.0, 0.0), ("reactive", False, 1.4, 55.0, 0.0),
+                                          ("mpc-ns", False, 1.0, 5.0, 30.0), ("mpc-sa", True, 0.8, 2.0, 2.0)]:
+            rows.append(dict(date="d1", controller=ctrl, spot=spot, error_pct=0.0, pattern=0,
+                             ener_tot_kwh=e0 * season_energy, disc_pct_pooled=d0, disc_pct_pooled_tol001=d0))
+            for level, scale in ((5.0, 0.2), (20.0, 1.0)):
+                for k in range(3):
+                    rows.append(dict(date="d1", controller=ctrl, spot=spot, error_pct=level, pattern=k,
+                                     ener_tot_kwh=e0 * season_energy + scale * spread * k,
+                                     disc_pct_pooled=d0 + scale * spread * k / 3, disc_pct_pooled_tol001=d0))
+        return pd.DataFrame(rows)
+
+    claims = evaluate_claims(table(100.0), table(50.0))
+    verdicts = {(c.number, c.paper[:9]): c.verdict for c in claims}
+    assert next(c for c in claims if c.number == 1).verdict == "agrees"
+    assert all(c.verdict == "agrees" for c in claims if c.number == 3)
+    md = claims_markdown(claims)
+    assert md.startswith("| # | paper |") and "agrees" in md and len(verdicts) >= 6

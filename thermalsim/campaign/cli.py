@@ -15,6 +15,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=run)
 
+    c = sub.add_parser("claims", help="evaluate the paper's claims (DESIGN.md §6) on a winter and a summer campaign")
+    c.add_argument("winter", help="results.csv of the winter campaign")
+    c.add_argument("summer", help="results.csv of the summer campaign")
+    c.add_argument("--out", help="write the Markdown table here")
+    c.set_defaults(func=run_claims)
+
 
 def run(args: argparse.Namespace) -> int:
     from thermalsim.campaign.analysis import perfect_prediction_table, plot_campaign, robustness_table
@@ -45,3 +51,15 @@ def run(args: argparse.Namespace) -> int:
     for f in figures:
         print(f"figure {f}")
     return 1 if (out / "failures.json").exists() else 0
+
+
+def run_claims(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from thermalsim.campaign.claims import claims_markdown, evaluate_claims
+
+    md = claims_markdown(evaluate_claims(pd.read_csv(args.winter), pd.read_csv(args.summer)))
+    print(md)
+    if args.out:
+        Path(args.out).write_text(md)
+    return 0
