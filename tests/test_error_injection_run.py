@@ -66,3 +66,17 @@ def test_weather_forecast_error_reaches_the_controller_only(make_scenario, tmp_p
     np.testing.assert_array_equal(f1, WeatherCore(noisy, "r").forecast(120))     # seeded: reproducible
     np.testing.assert_allclose(clean_core.forecast(120)[:6].mean(),
                                clean_core.actual_c[120:240].mean(), atol=1e-9)      # perfect forecast = interval means
+
+
+def test_replay_recomputes_the_injected_error(make_scenario, tmp_path, capsys):
+    from thermalsim.cli import main
+
+    sc = load_scenario(make_scenario("rep20", hours=24.0, error=20.0, pattern=1))
+    path = run_inprocess(sc, tmp_path / "run.mcap", progress=False)
+    run = load_run(path)
+    assert run.predicted_occupied is not None and run.predicted_occupied.shape == run.occupied.shape
+    assert main(["replay", str(path), "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    line = next(l for l in out.splitlines() if l.startswith("prediction error"))
+    mean = float(line.rsplit("mean", 1)[1].strip().rstrip("%"))
+    assert abs(mean - 20.0) <= sc.occupancy_tolerance_pct

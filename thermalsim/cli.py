@@ -27,12 +27,20 @@ def _print_kpis(kpis: dict, stream=None) -> None:
 
 
 def _analyse(mcap: Path, out_dir: Path | None) -> dict:
+    import numpy as np
+
     from thermalsim.analysis import report
     from thermalsim.recording.reader import load_run
 
     run = load_run(mcap)
     target = out_dir or mcap.with_suffix("")
     kpis = report(run, target)
+    if run.predicted_occupied is not None and run.n_ticks:
+        # the injected occupancy error, recomputed from the recording alone (paper §4.2:
+        # normalised Hamming distance between the actual and the predicted 30-s strings)
+        err = (run.predicted_occupied != run.occupied).mean(axis=0) * 100.0
+        print("prediction error (recomputed from the recording) "
+              + ", ".join(f"{r} {e:.2f} %" for r, e in zip(run.room_ids, err)) + f"; mean {np.mean(err):.2f} %")
     if not run.complete:
         print(f"WARNING: {mcap} is an incomplete recording; metrics cover {run.n_ticks} ticks only", file=sys.stderr)
     return kpis

@@ -137,6 +137,8 @@ def load_run(path: str | Path) -> RunData:
     supply, recirc = arr((n_ticks,)), arr((n_ticks,))
     flows = arr((n_ticks, nr))
     predicted: dict[int, np.ndarray] = {}
+    predicted_30s = np.zeros((n_ticks, nr), dtype=np.uint8)
+    have_plan = False
     status: list[tuple[int, str, float]] = []
     errors: list[tuple[int, str, str]] = []
     last_tick = -1
@@ -162,6 +164,11 @@ def load_run(path: str | Path) -> RunData:
             heating[k], cooling[k], fan_kw[k], spot_kw[k] = msg.heating_kw, msg.cooling_kw, msg.fan_kw, msg.spot_heater_kw
             supply[k], recirc[k], flows[k] = msg.supply_temp_c, msg.recirc_fraction, msg.room_flow_m3_s
             last_tick = max(last_tick, k)
+        elif m.schema == "thermalsim.OccupancyDayPlan":
+            rows = np.array(msg.predicted, dtype=np.uint8).T          # (2880, rooms)
+            end = min(k + rows.shape[0], n_ticks)
+            predicted_30s[k:end] = rows[: end - k]
+            have_plan = True
         elif m.schema == "thermalsim.OccupancyForecast":
             predicted[k] = np.array(msg.occupied, dtype=np.uint8)
         elif m.schema == "thermalsim.AhuCommand":
@@ -185,4 +192,5 @@ def load_run(path: str | Path) -> RunData:
         t_out_c=t_out[sl], power_kw=power[sl], heating_kw=heating[sl], cooling_kw=cooling[sl], fan_kw=fan_kw[sl],
         spot_heater_kw=spot_kw[sl], supply_temp_c=supply[sl], recirc_fraction=recirc[sl], room_flow_m3_s=flows[sl],
         predicted_occupancy=predicted, controller_status=status, errors=errors, complete=complete,
+        predicted_occupied=predicted_30s[sl] if have_plan else None,
     )

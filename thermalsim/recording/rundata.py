@@ -42,6 +42,9 @@ class RunData:
     controller_status: list[tuple[int, str, float]] = field(default_factory=list)  # (tick, status, slack K)
     errors: list[tuple[int, str, str]] = field(default_factory=list)  # (tick, topic, reason)
     complete: bool = True             # False if the recording ended before the run's last tick
+    # the 30-s predicted occupancy (from the daily occupancy/day-plan records), (n_ticks, n_rooms);
+    # None for recordings without it
+    predicted_occupied: np.ndarray | None = None
 
     @property
     def n_ticks(self) -> int:
