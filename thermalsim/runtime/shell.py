@@ -10,6 +10,7 @@ finishes its MCAP as 'interrupted').
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import signal
 import sys
@@ -174,9 +175,9 @@ class ServiceRunner:
                 return None
             self.current, self.stepped, self.published = msg.tick, False, 0
             self.wait_start = time.monotonic()
-            for rep in self.deferred_errors:
-                self.publish(f"svc/{self.core.name}/error", rep.__class__(**{**rep.__dict__, "tick": msg.tick,
-                                                                           "sim_time_s": msg.sim_time_s}))
+            for rep in self.deferred_errors:   # rejected after our last 'done': count them in this tick
+                self.publish(f"svc/{self.core.name}/error",
+                             dataclasses.replace(rep, tick=msg.tick, sim_time_s=msg.sim_time_s))
                 self.published += 1
             self.deferred_errors.clear()
             outs = self.core.release(msg.tick)
