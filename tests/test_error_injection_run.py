@@ -80,3 +80,18 @@ def test_replay_recomputes_the_injected_error(make_scenario, tmp_path, capsys):
     line = next(l for l in out.splitlines() if l.startswith("prediction error"))
     mean = float(line.rsplit("mean", 1)[1].strip().rstrip("%"))
     assert abs(mean - 20.0) <= sc.occupancy_tolerance_pct
+
+
+def test_eligible_actuals_share_days_across_levels(make_scenario):
+    import dataclasses
+
+    from thermalsim.services.occupancy.core import OccupancyCore
+
+    base = load_scenario(make_scenario("elig", hours=0.5))
+    cores = {e: OccupancyCore(dataclasses.replace(base, occupancy_actuals="eligible", occupancy_error_pct=e), "r")
+             for e in (0.0, 5.0, 20.0)}
+    actual = {e: {r: c.assignment.actual[r].tobytes() for r in base.rooms} for e, c in cores.items()}
+    assert actual[0.0] == actual[5.0] == actual[20.0]          # the same actual days at every level
+    for e in (5.0, 20.0):
+        achieved = [p.achieved_error_pct for p in cores[e].assignment.picks]
+        assert all(abs(a - e) <= base.occupancy_tolerance_pct for a in achieved)
