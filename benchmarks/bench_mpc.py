@@ -1,15 +1,17 @@
-"""Wall time per MPC step: HiGHS SCP (this implementation) vs IPOPT on the same NLP; room scaling.
+"""Wall time per MPC step: HiGHS SCP (this implementation) vs the same problem in do-mpc; room scaling.
 
-Usage:  python benchmarks/bench_mpc.py [--instances tests/mpc/instances] [--no-ipopt] [--rooms 5 20 50]
+Usage:  python benchmarks/bench_mpc.py [--instances DIR] [--no-dompc] [--max-instances N]
+                                       [--rooms 5 20 50] [--dompc-rooms 5 20]
 
 * Instance set: the recorded instances (tests/mpc/instances/*.json), each solved the way the
   controller solves it in closed loop: warm-started from the previous plan shifted
-  (meta["warm_plan"]); instances without one (the first decision of a day) are solved cold.
-* Reference: the same NLP (reference.py, CasADi + IPOPT/MUMPS) warm-started from the same plan.
-  do-mpc itself is NOT wired in yet (see docs/mpc.md, "Open items"); IPOPT-through-CasADi on
-  the identical NLP is the comparison printed here.
+  (meta["warm_plan"]); instances without one (the first decision of a day) start cold.
+* do-mpc: ``thermalsim.control.mpc.dompc.DoMpcReference`` - do_mpc.model.Model("discrete") with
+  the composed 10-min map, do_mpc.controller.MPC(n_horizon=H, t_step=600) with the same bounds,
+  soft constraints and penalties; IPOPT (MUMPS, adaptive mu, tol 1e-8) started from the same plan.
+  Both plans are scored by the same evaluator (problem.evaluate on the true model).
 * Scaling: synthetic buildings of 5, 20, 50 rooms (zones of 5 equal-split rooms, the recorded
-  winter-midday inputs tiled), cold solve and a warm re-solve of the shifted plan.
+  winter-midday inputs tiled), cold solve and a warm re-solve of the shifted own plan.
 """
 from __future__ import annotations
 
@@ -59,37 +61,50 @@ def pct(x: list[float], p: float) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", default=str(Path(__file__).resolve().parents[1] / "tests" / "mpc" / "instances"))
-    ap.add_argument("--no-ipopt", action="store_true")
+    ap.add_argument("--no-dompc", action="store_true")
+    ap.add_argument("--max-instances", type=int, default=0, help="0 = all")
     ap.add_argument("--rooms", type=int, nargs="*", default=[5, 20, 50])
+    ap.add_argument("--dompc-rooms", type=int, nargs="*", default=[5, 20])
     args = ap.parse_args()
     files = sorted(glob.glob(str(Path(args.instances) / "*.json")))
+    if args.max_instances:
+        files = files[::max(1, len(files) // args.max_instances)][:args.max_instances]
     solver: ScpMpcSolver | None = None
-    t_h, t_i, gaps = [], [], []
-    print(f"{'instance':36s} {'HiGHS ms':>9s} {'it':>3s} {'J_HiGHS':>10s} {'IPOPT ms':>9s} {'J_IPOPT':>10s} {'gap %':>7s}")
+    dm = None
+    t_h, t_d, agree = [], [], []
+    print(f"{'instance':36s} {'HiGHS ms':>9s} {'it':>3s} {'J_HiGHS':>10s} {'do-mpc ms':>10s} {'J_do-mpc':>10s} {'diff %':>7s}")
     for f in files:
         pb, warm = load(f)
         if solver is None or not solver.matches(pb):
             solver = ScpMpcSolver(pb)
+            solver.solve(pb, warm)           # first call syncs the static data (once per run)
         r = solver.solve(pb, warm)
         t_h.append(r.wall_s)
         line = f"{pb.name:36s} {r.wall_s * 1e3:9.1f} {r.iterations:3d} {r.evaluation.objective:10.3f}"
-        if not args.no_ipopt:
-            from thermalsim.control.mpc.reference import IpoptReference, standard_starts
-            ref = IpoptReference(pb)
+        if not args.no_dompc:
+            from thermalsim.control.mpc.dompc import DoMpcReference
+            from thermalsim.control.mpc.reference import standard_starts
+            if dm is None:
+                t0 = time.perf_counter()
+                dm = DoMpcReference(pb)
+                print(f"(do-mpc model + MPC setup: {time.perf_counter() - t0:.1f} s, once)", flush=True)
             start = warm if warm is not None else standard_starts(pb)["cold"]
-            ri = ref.solve(start, "warm" if warm is not None else "cold")
-            t_i.append(ri.wall_s)
-            gap = r.evaluation.objective / ri.evaluation.objective - 1.0 if abs(ri.evaluation.objective) > 1e-3 else 0.0
-            gaps.append(gap)
-            line += f" {ri.wall_s * 1e3:9.1f} {ri.evaluation.objective:10.3f} {100 * gap:7.2f}"
+            rd = dm.solve(pb, start)
+            t_d.append(rd.wall_s)
+            j_h, j_d = r.evaluation.objective, rd.objective
+            diff = (j_h - j_d) / abs(j_d) if abs(j_d) > 1e-3 else 0.0
+            agree.append(diff)
+            line += f" {rd.wall_s * 1e3:10.1f} {j_d:10.3f} {100 * diff:+7.2f}" + ("" if rd.success else "  (do-mpc: not converged)")
         print(line, flush=True)
     print(f"\nHiGHS SCP per step: median {np.median(t_h) * 1e3:.1f} ms, p95 {pct(t_h, 95) * 1e3:.1f} ms over {len(t_h)} instances")
-    if t_i:
-        print(f"IPOPT (same NLP, same start): median {np.median(t_i) * 1e3:.1f} ms, p95 {pct(t_i, 95) * 1e3:.1f} ms")
-        print(f"ratio IPOPT/HiGHS: median {np.median(t_i) / np.median(t_h):.1f}x, p95 {pct(t_i, 95) / pct(t_h, 95):.1f}x")
-        within = sum(g <= 0.01 for g in gaps)
-        print(f"HiGHS objective within +1 % of this IPOPT start on {within}/{len(gaps)} instances "
-              f"(median gap {100 * np.median(gaps):+.2f} %)")
+    if t_d:
+        print(f"do-mpc (CasADi + IPOPT) per step: median {np.median(t_d) * 1e3:.1f} ms, p95 {pct(t_d, 95) * 1e3:.1f} ms")
+        print(f"ratio do-mpc / HiGHS: median {np.median(t_d) / np.median(t_h):.1f}x, p95 {pct(t_d, 95) / pct(t_h, 95):.1f}x, "
+              f"per instance median {np.median(np.asarray(t_d) / np.asarray(t_h)):.1f}x")
+        a = np.asarray(agree)
+        print(f"objective: HiGHS within +-1 % of do-mpc on {int(np.sum(np.abs(a) <= 0.01))}/{a.size} instances, "
+              f"HiGHS better by > 1 % on {int(np.sum(a < -0.01))}, worse by > 1 % on {int(np.sum(a > 0.01))}; "
+              f"median diff {100 * np.median(a):+.2f} %")
     base, warm = load(str(Path(args.instances) / "winter-ns-1200-midday.json"))
     print("\nscaling (winter midday inputs tiled; zones of 5 equal-split rooms)")
     for n in args.rooms:
@@ -99,8 +114,17 @@ def main() -> None:
         build = time.perf_counter() - t0
         rc = s.solve(pb, None)
         rw = s.solve(pb, shift_plan(rc.plan))
-        print(f"  {n:3d} rooms: build {build:6.2f} s, cold {rc.wall_s:6.2f} s ({rc.iterations} it), "
-              f"warm {rw.wall_s * 1e3:7.1f} ms ({rw.iterations} it), J = {rw.evaluation.objective:.2f} kWh", flush=True)
+        line = (f"  {n:3d} rooms: HiGHS build {build:6.2f} s, cold {rc.wall_s:6.2f} s ({rc.iterations} it, {rc.status}), "
+                f"warm {rw.wall_s * 1e3:7.1f} ms ({rw.iterations} it, {rw.status}), J = {rw.evaluation.objective:.2f} kWh")
+        if not args.no_dompc and n in args.dompc_rooms:
+            from thermalsim.control.mpc.dompc import DoMpcReference
+            t0 = time.perf_counter()
+            d = DoMpcReference(pb)
+            dbuild = time.perf_counter() - t0
+            rdw = d.solve(pb, shift_plan(rc.plan))
+            line += (f" | do-mpc setup {dbuild:6.1f} s, warm {rdw.wall_s * 1e3:8.1f} ms, J = {rdw.objective:.2f} kWh, "
+                     f"ratio {rdw.wall_s / rw.wall_s:.1f}x")
+        print(line, flush=True)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,10 @@ Options (``ctx.options``; defaults in brackets):
   model_params [{}]                    PhysicalParams overrides for the controller's model only
   spot_devices ["season"]              "season": fan in summer, heater in winter; "both"
   spot_only_occupied [true]            SPOT acts only at predicted-occupied steps
-  comfort_margin_k [0.0]               tighten the band by this much [K]
+  comfort_margin_k [0.05]              tighten the band by this much [K] (grid-point coverage, docs/mpc.md)
+  limit_margin_k [0.01]                tighten the 18..28 degC room limits by this much [K] (grid points only)
+  occupant_heat_comfort ["robust"]     "robust": the lower comfort bound assumes no occupant heat in the
+                                       horizon (see MpcProblem.comfort_bounds_at); "nominal": as predicted
   penalty_comfort_kwh_per_k [100], penalty_limits_kwh_per_k [1000]
   scp_update ["direct"]                "direct" | "pyomo" (see scp.py)
 """
@@ -31,8 +34,12 @@ from thermalsim.control.mpc.problem import MpcProblem, Plan, room_flows
 from thermalsim.control.mpc.scp import ScpMpcSolver, ScpOptions, ScpResult
 from thermalsim.physics.comfort import P1
 
+DEFAULT_COMFORT_MARGIN_K = 0.05
+DEFAULT_OCCUPANT_HEAT_COMFORT = "robust"
+DEFAULT_LIMIT_MARGIN_K = 0.01
 KNOWN_OPTIONS = {
     "horizon_steps", "time_budget_s", "model_params", "spot_devices", "spot_only_occupied", "comfort_margin_k",
+    "occupant_heat_comfort", "limit_margin_k",
     "penalty_comfort_kwh_per_k", "penalty_limits_kwh_per_k", "scp_update", "scp_max_iter",
 }
 
@@ -101,10 +108,12 @@ def problem_from_observation(ctx: ControllerContext, obs: Observation, *, spot_a
         u_phase_steps=phase, u_period_steps=u_period, u_hold_c=u_hold_c if phase != 0 else None,
         supply_temp_min_c=b.ahu.supply_temp_min_c, supply_temp_max_c=b.ahu.supply_temp_max_c,
         recirc_min=b.ahu.recirc_min, recirc_max=b.ahu.recirc_max,
-        room_temp_min_c=b.room_temp_min_c, room_temp_max_c=b.room_temp_max_c,
+        room_temp_min_c=b.room_temp_min_c + float(opts.get("limit_margin_k", DEFAULT_LIMIT_MARGIN_K)),
+        room_temp_max_c=b.room_temp_max_c - float(opts.get("limit_margin_k", DEFAULT_LIMIT_MARGIN_K)),
         n_sub=ctx.decision_period_ticks, tau_s=float(ctx.tick_s), single_region=ctx.plant_model == "single-region",
         heater_available=heater, fan_available=fan, spot_only_occupied=bool(opts.get("spot_only_occupied", True)),
-        comfort_margin_k=float(opts.get("comfort_margin_k", 0.0)),
+        comfort_margin_k=float(opts.get("comfort_margin_k", DEFAULT_COMFORT_MARGIN_K)),
+        occupant_heat_comfort=str(opts.get("occupant_heat_comfort", DEFAULT_OCCUPANT_HEAT_COMFORT)),
         penalty_comfort_kwh_per_k=float(opts.get("penalty_comfort_kwh_per_k", 100.0)),
         penalty_limits_kwh_per_k=float(opts.get("penalty_limits_kwh_per_k", 1000.0)),
         meta={"local_time": lt.isoformat(), "tick": obs.tick, "spot_aware": spot_aware},
@@ -206,12 +215,13 @@ def _first_slack(pb: MpcProblem, res: ScpResult) -> float:
     """Largest comfort slack [K] of the plan, excluding the initial state (not controllable)."""
     ev = res.evaluation
     t_oc = ev.t_c + ev.delta_k
-    lo, hi = pb.comfort_bounds()
     w = ev.fan_effect_pmv
     worst = 0.0
+    ds = pb.heater_offset_k(res.plan.heater_duty) if pb.occupant_heat_comfort == "robust" else 0.0 * t_oc
     for e in (0, 1):
+        lo, hi = pb.comfort_bounds_at(e)
         y = t_oc[:, e:pb.horizon + e] - w / P1
-        viol = np.maximum(np.maximum(lo - y, y - hi), 0.0)
+        viol = np.maximum(np.maximum(lo - (y - ds[:, e:pb.horizon + e]), y - hi), 0.0)
         if e == 0:
             viol[:, 0] = 0.0
         viol = np.nan_to_num(viol, nan=0.0, posinf=0.0, neginf=0.0)

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from thermalsim.control.mpc.dynamics import RoomModelParams, simulate
+from thermalsim.control.mpc.dynamics import RoomModelParams, interval_map, simulate
 from thermalsim.physics.comfort import FAN_MAX_EFFECT_PMV, P1
 
 SCHEMA_VERSION = 1
@@ -79,6 +79,7 @@ class MpcProblem:
     fan_available: bool = False                  # SPOT fan (SA, summer by default)
     spot_only_occupied: bool = True              # SPOT may act only at predicted-occupied steps
     comfort_margin_k: float = 0.0
+    occupant_heat_comfort: str = "nominal"       # "nominal" | "robust" (lower comfort bound without Q_oc O)
     penalty_comfort_kwh_per_k: float = 100.0
     penalty_limits_kwh_per_k: float = 1000.0
     meta: dict[str, Any] = field(default_factory=dict)
@@ -171,6 +172,51 @@ class MpcProblem:
         return (np.where(occ, lo, -np.inf) * np.ones((1, self.horizon)),
                 np.where(occ, hi, np.inf) * np.ones((1, self.horizon)))
 
+    def occupant_offset_k(self) -> np.ndarray:
+        """(n_rooms, H+1) part of the occupied-region offset Delta caused by the PREDICTED occupant heat.
+
+        Delta's map is flow-free (dynamics.py), so this part, Delta^occ_{k+1} = b^N Delta^occ_k + l_c,k
+        with Delta^occ_0 = 0, does not depend on any decision. Zero for the single-region model."""
+        n, h = self.n_rooms, self.horizon
+        out = np.zeros((n, h + 1))
+        if self.single_region:
+            return out
+        mp = interval_map(np.zeros((n, h)), np.asarray(self.t_out_c, float)[None, :], self.occ(), self.params(),
+                          n_sub=self.n_sub, tau_s=self.tau_s)
+        for k in range(h):
+            out[:, k + 1] = mp.b_n[:, k] * out[:, k] + mp.l_c[:, k]
+        return out
+
+    def heater_offset_k(self, heater_duty: np.ndarray) -> np.ndarray:
+        """(n_rooms, H+1) part of Delta caused by the planned SPOT heater duty of the horizon (linear in S;
+        Delta^S_{k+1} = b^N Delta^S_k + l_s S_k, Delta^S_0 = 0). Used by the robust lower comfort bound."""
+        n, h = self.n_rooms, self.horizon
+        out = np.zeros((n, h + 1))
+        if self.single_region:
+            return out
+        mp = interval_map(np.zeros((n, h)), np.asarray(self.t_out_c, float)[None, :], self.occ(), self.params(),
+                          n_sub=self.n_sub, tau_s=self.tau_s)
+        s = np.asarray(heater_duty, float)
+        for k in range(h):
+            out[:, k + 1] = mp.b_n[:, k] * out[:, k] + mp.l_s[:, k] * s[:, k]
+        return out
+
+    def comfort_bounds_at(self, e: int) -> tuple[np.ndarray, np.ndarray]:
+        """(n_rooms, H) band on T_oc - w/P1 at grid point p = k + e (e in {0, 1}) of interval k.
+
+        With ``occupant_heat_comfort = "robust"`` the LOWER bound is raised by the predicted
+        occupant-heat part of Delta at that grid point: the lower bound then holds for the offset
+        without any occupant heat in the horizon (the worst case the "occupied if any 30-s sample"
+        forecast allows: an occupant who has just arrived). The upper bound keeps the nominal model,
+        which counts the occupant heat over the whole interval (its worst case). In robust mode the
+        lower bound also applies to T_oc WITHOUT the horizon's planned heater part ``heater_offset_k``
+        (the SPOT heater runs only while someone is present, so it has not acted yet either); the
+        solvers and ``evaluate`` subtract that part on the lower rows."""
+        lo, hi = self.comfort_bounds()
+        if self.occupant_heat_comfort == "robust":
+            lo = lo + self.occupant_offset_k()[:, e:self.horizon + e]
+        return lo, hi
+
     def validate(self) -> None:
         """Raise ValueError naming the field if shapes or values are inconsistent."""
         n, h = self.n_rooms, self.horizon
@@ -189,6 +235,8 @@ class MpcProblem:
             raise ValueError("zone_channels must partition the channels")
         if h < 1:
             raise ValueError("the horizon needs at least one step")
+        if self.occupant_heat_comfort not in ("nominal", "robust"):
+            raise ValueError(f"occupant_heat_comfort must be 'nominal' or 'robust', got {self.occupant_heat_comfort!r}")
 
     # ----- JSON -------------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
@@ -300,7 +348,8 @@ def evaluate(problem: MpcProblem, plan: Plan) -> Evaluation:
     power = coil_power_kw(problem, total, u, t_mx) + problem.k_fan_kw_s2_m6 * total ** 2 + (q_he[:, None] * s).sum(0)
     energy = float(power.sum() * problem.dt_h)
     t_oc = t + d
-    lo, hi = problem.comfort_bounds()
+    bounds = [problem.comfort_bounds_at(0), problem.comfort_bounds_at(1)]
+    hi = bounds[0][1]
     _, w_ub = problem.spot_bounds()
     if plan.fan_effect_pmv is None:
         need = np.maximum(t_oc[:, :-1], t_oc[:, 1:]) - hi          # K above the upper bound
@@ -308,9 +357,11 @@ def evaluate(problem: MpcProblem, plan: Plan) -> Evaluation:
     else:
         w = np.asarray(plan.fan_effect_pmv, dtype=float)
     comfort = []
+    ds = problem.heater_offset_k(s) if problem.occupant_heat_comfort == "robust" else np.zeros((n, h + 1))
     for e in (0, 1):
         y = t_oc[:, e:h + e] - w / P1
-        comfort.append(np.maximum(lo - y, 0.0))
+        lo = bounds[e][0]
+        comfort.append(np.maximum(lo - (y - ds[:, e:h + e]), 0.0))
         comfort.append(np.maximum(y - hi, 0.0))
     cs = np.nan_to_num(np.array(comfort), nan=0.0, posinf=0.0)
     lim = np.maximum.reduce([problem.room_temp_min_c - t[:, 1:], t[:, 1:] - problem.room_temp_max_c,

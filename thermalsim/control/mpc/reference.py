@@ -99,10 +99,19 @@ class IpoptReference:
         g += [TCU.T - u_k, TCU.T - t_mx]
         lbg += [np.full(h, -np.inf)] * 2
         ubg += [np.zeros(h)] * 2
-        lo, hi = pb.comfort_bounds()
-        rows_occ = np.isfinite(lo)
+        rows_occ = np.isfinite(pb.comfort_bounds()[0])
         t_oc = t_all + d_all
+        ds = ca.MX.zeros(n, h + 1)           # heater part of Delta (robust lower comfort bound)
+        if pb.occupant_heat_comfort == "robust" and not pb.single_region:
+            from thermalsim.control.mpc.dynamics import interval_map
+            mp = interval_map(np.zeros((n, h)), tex[None, :], occ, pb.params(), n_sub=pb.n_sub, tau_s=pb.tau_s)
+            cols = [ca.DM.zeros(n, 1)]
+            for k in range(h):
+                cols.append(ca.DM(mp.b_n[:, k]) * cols[-1] + ca.DM(mp.l_s[:, k]) * S[:, k])
+            ds = ca.horzcat(*cols)
         for e in (0, 1):
+            lo, hi = pb.comfort_bounds_at(e)
+            y_lo = t_oc[:, e:h + e] - ds[:, e:h + e] - W / P1
             y = t_oc[:, e:h + e] - W / P1
             for j in range(n):
                 idx = np.flatnonzero(rows_occ[j])
@@ -110,7 +119,7 @@ class IpoptReference:
                     continue
                 scl = SCL[j, e * h:(e + 1) * h]
                 sch = SCH[j, e * h:(e + 1) * h]
-                g += [(y[j, :] + scl)[idx.tolist()], (y[j, :] - sch)[idx.tolist()]]
+                g += [(y_lo[j, :] + scl)[idx.tolist()], (y[j, :] - sch)[idx.tolist()]]
                 lbg += [lo[j, idx], np.full(idx.size, -np.inf)]
                 ubg += [np.full(idx.size, np.inf), hi[j, idx]]
         g += [ca.vec(T + SL), ca.vec(T + D - SL), ca.vec(T - SL), ca.vec(T + D + SL)]
@@ -176,14 +185,16 @@ class IpoptReference:
         t_mx = r * t_ret + (1 - r) * np.asarray(pb.t_out_c, float)
         tcu = np.minimum(np.asarray(plan.supply_temp_c, float), t_mx)
         n, h = pb.n_rooms, pb.horizon
-        lo, hi = pb.comfort_bounds()
         t_oc = ev.t_c + ev.delta_k
         w = ev.fan_effect_pmv
         scl = np.zeros((n, 2 * h))
         sch = np.zeros((n, 2 * h))
+        dsv = pb.heater_offset_k(np.asarray(plan.heater_duty, float)) if pb.occupant_heat_comfort == "robust" \
+            else np.zeros((n, h + 1))
         for e in (0, 1):
+            lo, hi = pb.comfort_bounds_at(e)
             y = t_oc[:, e:h + e] - w / P1
-            scl[:, e * h:(e + 1) * h] = np.nan_to_num(np.maximum(lo - y, 0.0), posinf=0.0)
+            scl[:, e * h:(e + 1) * h] = np.nan_to_num(np.maximum(lo - (y - dsv[:, e:h + e]), 0.0), posinf=0.0)
             sch[:, e * h:(e + 1) * h] = np.nan_to_num(np.maximum(y - hi, 0.0), posinf=0.0)
         sl = np.maximum.reduce([pb.room_temp_min_c - ev.t_c[:, 1:], ev.t_c[:, 1:] - pb.room_temp_max_c,
                                 pb.room_temp_min_c - t_oc[:, 1:], t_oc[:, 1:] - pb.room_temp_max_c, np.zeros((n, h))])

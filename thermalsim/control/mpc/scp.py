@@ -27,6 +27,11 @@ accepted iterate and re-optimises everything else without a trust region; with V
 is exact, so its states equal the simulation of its controls and its constraint violations are
 those of the nonlinear model (to round-off).
 
+Two globalisation devices (docs/mpc.md §3): a second-order correction (a step that fails the
+ratio test is re-judged after re-solving the exact fixed-flow LP at its flows, which removes the
+small true comfort violations of the LP's linearised states), and re-seating u of hour blocks
+without flow (u is arbitrary there, and a bad value makes V = 0 a saddle of the bilinear model).
+
 The Pyomo model is built ONCE per (structure, horizon) with mutable Params for every coefficient
 that changes (linearisation, forecasts, initial state, bands, trust region) and attached to the
 persistent HiGHS interface ``pyomo.contrib.solver.solvers.highs.Highs``. Two update paths:
@@ -48,7 +53,7 @@ import numpy as np
 import pyomo.environ as pyo
 from pyomo.contrib.solver.solvers.highs import Highs
 
-from thermalsim.control.mpc.dynamics import interval_map
+from thermalsim.control.mpc.dynamics import interval_map, simulate
 from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, best_mixing, evaluate, room_flows
 from thermalsim.physics.comfort import P1
 
@@ -75,6 +80,10 @@ class ScpOptions:
     update: str = "direct"             # "direct" | "pyomo"
     polish: bool = True
     polish_every: bool = False         # exact fixed-flow LP after every accepted step
+    polish_first: bool = False         # exact fixed-flow LP at the start point (optimal u, S for its flows)
+    soc_below_ratio: float = 0.75      # SOC when the ratio is below this (0 = never)
+    soc: bool = True                   # second-order correction: a step that fails the ratio test is
+                                       # re-tried with its flows fixed and (u, m, S, w) re-optimised exactly
 
 
 @dataclass
@@ -125,8 +134,11 @@ class ScpMpcSolver:
         m.J, m.K, m.P, m.C = pyo.Set(initialize=J), pyo.Set(initialize=K), pyo.Set(initialize=P), pyo.Set(initialize=C)
         mut = dict(mutable=True, initialize=0.0)
         # --- parameters (all mutable) ---
-        for name in ("phi", "psi", "gu", "gs", "gv", "c0", "bn", "ls", "lc", "clo", "chi", "slb", "sub", "wub"):
+        for name in ("phi", "psi", "gu", "gs", "gv", "c0", "bn", "ls", "lc", "slb", "sub", "wub"):
             setattr(m, name, pyo.Param(m.J, m.K, **mut))
+        m.E = pyo.Set(initialize=(0, 1))            # grid point p = k + e of interval k
+        m.clo = pyo.Param(m.J, m.K, m.E, **mut)
+        m.chi = pyo.Param(m.J, m.K, m.E, **mut)
         m.T0 = pyo.Param(m.J, **mut)
         m.D0 = pyo.Param(m.J, **mut)
         for name in ("vlb", "vub"):
@@ -146,6 +158,8 @@ class ScpMpcSolver:
         # --- variables ---
         m.T = pyo.Var(m.J, m.P)
         m.D = pyo.Var(m.J, m.P)
+        m.DS = pyo.Var(m.J, m.P)        # heater part of D (robust lower comfort bound; 0 when nominal)
+        m.lsr = pyo.Param(m.J, m.K, **mut)
         m.V = pyo.Var(m.C, m.K, bounds=lambda mm, c, k: (mm.vlb[c, k], mm.vub[c, k]))
         m.u = pyo.Var(m.K, bounds=lambda mm, k: (mm.ulb[k], mm.uub[k]))
         m.mx = pyo.Var(m.K, bounds=lambda mm, k: (mm.mlb[k], mm.mub[k]))
@@ -154,7 +168,6 @@ class ScpMpcSolver:
         m.pf = pyo.Var(m.K, bounds=(0.0, None))
         m.S = pyo.Var(m.J, m.K, bounds=lambda mm, j, k: (mm.slb[j, k], mm.sub[j, k]))
         m.w = pyo.Var(m.J, m.K, bounds=lambda mm, j, k: (0.0, mm.wub[j, k]))
-        m.E = pyo.Set(initialize=(0, 1))
         m.scl = pyo.Var(m.J, m.K, m.E, bounds=(0.0, None))
         m.sch = pyo.Var(m.J, m.K, m.E, bounds=(0.0, None))
         m.sl = pyo.Var(m.J, range(1, h + 1), bounds=(0.0, None))
@@ -167,6 +180,9 @@ class ScpMpcSolver:
             mm.D[j, k + 1] - mm.bn[j, k] * mm.D[j, k] - mm.ls[j, k] * mm.S[j, k] == mm.lc[j, k]))
         m.initT = pyo.Constraint(m.J, rule=lambda mm, j: mm.T[j, 0] == mm.T0[j])
         m.initD = pyo.Constraint(m.J, rule=lambda mm, j: mm.D[j, 0] == mm.D0[j])
+        m.dynDS = pyo.Constraint(m.J, m.K, rule=lambda mm, j, k: (
+            mm.DS[j, k + 1] - mm.bn[j, k] * mm.DS[j, k] - mm.lsr[j, k] * mm.S[j, k] == 0.0))
+        m.initDS = pyo.Constraint(m.J, rule=lambda mm, j: mm.DS[j, 0] == 0.0)
         m.hold = pyo.Constraint(range(1, h), rule=lambda mm, k: pyo.inequality(mm.hlo[k], mm.u[k] - mm.u[k - 1], mm.hhi[k]))
         vtot = {k: sum(m.V[c, k] for c in C) for k in K}
         tret = {k: sum(m.T[j, k] + m.T[j, k + 1] for j in J) * (0.5 / n) for k in K}
@@ -182,9 +198,9 @@ class ScpMpcSolver:
         m.fan = pyo.Constraint(m.K, m.NT, rule=lambda mm, k, i: (
             mm.pf[k] - 2.0 * mm.kf[k] * mm.vtan[k, i] * vtot[k] >= -mm.kf[k] * mm.vtan[k, i] * mm.vtan[k, i]))
         m.comfLo = pyo.Constraint(m.J, m.K, m.E, rule=lambda mm, j, k, e: (
-            mm.T[j, k + e] + mm.D[j, k + e] - mm.w[j, k] / P1 + mm.scl[j, k, e] >= mm.clo[j, k]))
+            mm.T[j, k + e] + mm.D[j, k + e] - mm.DS[j, k + e] - mm.w[j, k] / P1 + mm.scl[j, k, e] >= mm.clo[j, k, e]))
         m.comfHi = pyo.Constraint(m.J, m.K, m.E, rule=lambda mm, j, k, e: (
-            mm.T[j, k + e] + mm.D[j, k + e] - mm.w[j, k] / P1 - mm.sch[j, k, e] <= mm.chi[j, k]))
+            mm.T[j, k + e] + mm.D[j, k + e] - mm.w[j, k] / P1 - mm.sch[j, k, e] <= mm.chi[j, k, e]))
         m.limTlo = pyo.Constraint(m.J, range(1, h + 1), rule=lambda mm, j, p: mm.T[j, p] + mm.sl[j, p] >= mm.tmin)
         m.limThi = pyo.Constraint(m.J, range(1, h + 1), rule=lambda mm, j, p: mm.T[j, p] - mm.sl[j, p] <= mm.tmax)
         m.limOlo = pyo.Constraint(m.J, range(1, h + 1), rule=lambda mm, j, p: mm.T[j, p] + mm.D[j, p] + mm.sl[j, p] >= mm.tmin)
@@ -226,7 +242,9 @@ class ScpMpcSolver:
                 m.zlo[z, k] = -BIG
         for j in m.J:
             for k in m.K:
-                m.phi[j, k], m.chi[j, k], m.clo[j, k] = 0.5, BIG, -BIG
+                m.phi[j, k] = 0.5
+                for e in (0, 1):
+                    m.chi[j, k, e], m.clo[j, k, e] = BIG, -BIG
 
     def _index_maps(self) -> None:
         """Column/row indices of the persistent HiGHS model for the direct update path."""
@@ -247,7 +265,8 @@ class ScpMpcSolver:
             "mx": col(m.mx, range(h)), "qh": col(m.qh, range(h)), "qc": col(m.qc, range(h)),
             "T_all": col(m.T, [(j, p) for j in range(n) for p in range(h + 1)]),
             "D_all": col(m.D, [(j, p) for j in range(n) for p in range(h + 1)]),
-            "dynT": row(m.dynT, jk), "dynD": row(m.dynD, jk),
+            "dynT": row(m.dynT, jk), "dynD": row(m.dynD, jk), "dynDS": row(m.dynDS, jk),
+            "DS_k": col(m.DS, jk),
             "initT": row(m.initT, range(n)), "initD": row(m.initD, range(n)),
             "hold": row(m.hold, range(1, h)), "mixA": row(m.mixA, range(h)), "mixB": row(m.mixB, range(h)),
             "heat": row(m.heat, range(h)), "cool": row(m.cool, range(h)),
@@ -305,7 +324,8 @@ class ScpMpcSolver:
         hold_lo = np.where(nb[1:], -BIG, 0.0)
         hold_hi = np.where(nb[1:], BIG, 0.0)
         s_ub, w_ub = pb.spot_bounds()
-        clo, chi = pb.comfort_bounds()
+        (clo0, chi0), (clo1, chi1) = pb.comfort_bounds_at(0), pb.comfort_bounds_at(1)
+        clo, chi = np.stack([clo0, clo1], axis=-1), np.stack([chi0, chi1], axis=-1)   # (n, H, 2)
         zlo, zhi = [], []
         zocc = pb.zone_occupied()
         for z, ch in enumerate(pb.zone_channels):
@@ -319,6 +339,7 @@ class ScpMpcSolver:
         vtan[:, -1] = vtot
         return dict(vtan=vtan, 
             phi=mp.phi, psi=mp.psi, gu=mp.g_u, gs=mp.g_s, gv=gv, c0=c0, bn=mp.b_n, ls=mp.l_s, lc=mp.l_c,
+            lsr=mp.l_s if pb.occupant_heat_comfort == "robust" else np.zeros_like(mp.l_s),
             T0=np.asarray(pb.t0_c, float), D0=np.zeros(n) if pb.single_region else np.asarray(pb.delta0_k, float),
             v_lo=v_lo, v_hi=v_hi, u_lo=u_lo, u_hi=u_hi, m_lo=m_lo, m_hi=m_hi, hold_lo=hold_lo, hold_hi=hold_hi,
             sig=sig, tex=t_out, vbar=vtot, dum=dum, s_ub=s_ub, w_ub=w_ub,
@@ -341,8 +362,11 @@ class ScpMpcSolver:
         def put1(param, arr):
             for k, pd in param.items():
                 pd.value = float(np.broadcast_to(arr, (h,))[k] if np.ndim(arr) else arr)
-        for name in ("phi", "psi", "gu", "gs", "gv", "c0", "bn", "ls", "lc", "clo", "chi"):
+        for name in ("phi", "psi", "gu", "gs", "gv", "c0", "bn", "ls", "lc", "lsr"):
             put2(getattr(m, name), x[name])
+        for name in ("clo", "chi"):
+            for (i, k, e), pd in getattr(m, name).items():
+                pd.value = float(x[name][i, k, e])
         put2(m.vtan, x["vtan"])
         put2(m.slb, np.zeros((n, h)))
         put2(m.sub, x["s_ub"])
@@ -373,27 +397,43 @@ class ScpMpcSolver:
         m.Ml = x["Ml"]
         self.solver.update_parameters()
 
+    def _coeffs(self, group: str, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
+        """Write matrix entries of one group, skipping those equal to the value last written.
+
+        highspy has no bulk coefficient update, so each entry is one ``changeCoeff`` call (~2 us);
+        many entries do not change between SCP iterations (mixing rows unless the sign flips, the
+        fixed fan tangents, dynamics where the flow did not move), so only the changed ones go in."""
+        vals = np.asarray(vals, dtype=float).ravel()
+        last = self._cache.get(group)
+        if last is None or last.shape != vals.shape:
+            idx = np.arange(vals.size)
+        else:
+            idx = np.flatnonzero(vals != last)
+        if idx.size:
+            cc = self.highs.changeCoeff
+            for r_, c_, v_ in zip(rows[idx].tolist(), cols[idx].tolist(), vals[idx].tolist()):
+                cc(r_, c_, v_)
+        self._cache[group] = vals.copy()
+
     def _push_direct(self, x: dict[str, np.ndarray], first: bool) -> None:
         """Update path "direct": the same numbers written into the persistent HiGHS model."""
         hs, ix = self.highs, self.ix
         n, h = self.n, self.h
-        cc = hs.changeCoeff
+        if not hasattr(self, "_cache"):
+            self._cache = {}
         rT = ix["dynT"]
-        for name, colkey, sign in (("phi", "T_k", -1.0), ("psi", "D_k", -1.0), ("gu", "u_room", -1.0),
-                                   ("gs", "S", -1.0), ("gv", "V_room", -1.0)):
-            vals = (sign * x[name]).ravel().tolist()
-            cols = ix[colkey].tolist()
-            for r_, c_, v_ in zip(rT.tolist(), cols, vals):
-                cc(r_, c_, v_)
+        for name, colkey in (("phi", "T_k"), ("psi", "D_k"), ("gu", "u_room"), ("gs", "S"), ("gv", "V_room")):
+            self._coeffs("dyn-" + name, rT, ix[colkey], -x[name])
         c0 = x["c0"].ravel()
         hs.changeRowsBounds(len(rT), rT, c0, c0)
         lc = x["lc"].ravel()
         rD = ix["dynD"]
         hs.changeRowsBounds(len(rD), rD, lc, lc)
         if first:
-            for name, colkey in (("bn", "D_k"), ("ls", "S")):
-                for r_, c_, v_ in zip(rD.tolist(), ix[colkey].tolist(), (-x[name]).ravel().tolist()):
-                    cc(r_, c_, v_)
+            self._coeffs("dynD-bn", rD, ix["D_k"], -x["bn"])
+            self._coeffs("dynD-ls", rD, ix["S"], -x["ls"])
+            self._coeffs("dynDS-bn", ix["dynDS"], ix["DS_k"], -x["bn"])
+            self._coeffs("dynDS-ls", ix["dynDS"], ix["S"], -x["lsr"])
         hs.changeRowsBounds(n, ix["initT"], x["T0"], x["T0"])
         hs.changeRowsBounds(n, ix["initD"], x["D0"], x["D0"])
         if h > 1:
@@ -405,8 +445,8 @@ class ScpMpcSolver:
             hs.changeColsBounds(n * h, ix["S"], np.zeros(n * h), x["s_ub"].ravel())
             hs.changeColsBounds(n * h, ix["w"], np.zeros(n * h), x["w_ub"].ravel())
             inf = np.full(n * h, np.inf)
-            for key, lo in (("comfLo0", True), ("comfLo1", True), ("comfHi0", False), ("comfHi1", False)):
-                b = x["clo" if lo else "chi"].ravel()
+            for key, lo, e in (("comfLo0", True, 0), ("comfLo1", True, 1), ("comfHi0", False, 0), ("comfHi1", False, 1)):
+                b = x["clo" if lo else "chi"][:, :, e].ravel()
                 if lo:
                     hs.changeRowsBounds(n * h, ix[key], b, inf)
                 else:
@@ -414,46 +454,44 @@ class ScpMpcSolver:
             if ix["zone"].size:
                 hs.changeRowsBounds(ix["zone"].size, ix["zone"], x["zlo"].ravel(), x["zhi"].ravel())
         # mixing rows: sig * (m - rmin Tret - (1 - rmin) Tex) >= 0 and sig * (rmax Tret + (1 - rmax) Tex - m) >= 0
-        sig, tex = x["sig"], x["tex"]
+        sig, tex = np.asarray(x["sig"], float), x["tex"]
         rmin, rmax = float(x["rmin"]), float(x["rmax"])
         wret = 0.5 / n
-        rA, rB, cm = ix["mixA"].tolist(), ix["mixB"].tolist(), ix["mx"].tolist()
-        for k in range(h):
-            s_ = float(sig[k])
-            cc(rA[k], cm[k], s_)
-            cc(rB[k], cm[k], -s_)
-            for col_k, col_k1 in zip(ix["T_room"][k].tolist(), ix["T_room1"][k].tolist()):
-                cc(rA[k], col_k, -s_ * rmin * wret)
-                cc(rA[k], col_k1, -s_ * rmin * wret)
-                cc(rB[k], col_k, s_ * rmax * wret)
-                cc(rB[k], col_k1, s_ * rmax * wret)
+        mx = ix["mx"]
+        self._coeffs("mixA-m", ix["mixA"], mx, sig)
+        self._coeffs("mixB-m", ix["mixB"], mx, -sig)
+        tr0 = np.stack(ix["T_room"], axis=0)            # (h, n) columns of T_k of each room
+        tr1 = np.stack(ix["T_room1"], axis=0)
+        rows_a = np.repeat(ix["mixA"], n)
+        rows_b = np.repeat(ix["mixB"], n)
+        sa = np.repeat(-sig * rmin * wret, n)
+        sb = np.repeat(sig * rmax * wret, n)
+        self._coeffs("mixA-T0", rows_a, tr0.ravel(), sa)
+        self._coeffs("mixA-T1", rows_a, tr1.ravel(), sa)
+        self._coeffs("mixB-T0", rows_b, tr0.ravel(), sb)
+        self._coeffs("mixB-T1", rows_b, tr1.ravel(), sb)
         inf_h = np.full(h, np.inf)
         hs.changeRowsBounds(h, ix["mixA"], sig * (1.0 - rmin) * tex, inf_h)
         hs.changeRowsBounds(h, ix["mixB"], -sig * (1.0 - rmax) * tex, inf_h)
         # coil rows: qh - gh (vbar u - vbar m + dum V) >= -gh vbar dum ; qc - gc (vbar m - vbar u - dum V) >= gc vbar dum
         gh, gc = float(x["gh"]), float(x["gc"])
-        vbar, dum = x["vbar"], x["dum"]
-        rH, rC, cu = ix["heat"].tolist(), ix["cool"].tolist(), ix["u"].tolist()
-        vch = ix["V_chan"]
-        for k in range(h):
-            vb, dm = float(vbar[k]), float(dum[k])
-            cc(rH[k], cu[k], -gh * vb)
-            cc(rH[k], cm[k], gh * vb)
-            cc(rC[k], cm[k], -gc * vb)
-            cc(rC[k], cu[k], gc * vb)
-            for cv in vch[:, k].tolist():
-                cc(rH[k], cv, -gh * dm)
-                cc(rC[k], cv, gc * dm)
+        vbar, dum = np.asarray(x["vbar"], float), np.asarray(x["dum"], float)
+        rH, rC, cu = ix["heat"], ix["cool"], ix["u"]
+        vch = ix["V_chan"]                                  # (nc, h)
+        nc = vch.shape[0]
+        self._coeffs("heat-u", rH, cu, -gh * vbar)
+        self._coeffs("heat-m", rH, mx, gh * vbar)
+        self._coeffs("cool-m", rC, mx, -gc * vbar)
+        self._coeffs("cool-u", rC, cu, gc * vbar)
+        self._coeffs("heat-V", np.tile(rH, nc), vch.ravel(), np.tile(-gh * dum, nc))
+        self._coeffs("cool-V", np.tile(rC, nc), vch.ravel(), np.tile(gc * dum, nc))
         # fan tangents: pf - 2 kf vt V >= -kf vt^2
         kf = float(x["kf"])
         vt = x["vtan"]
         nt = vt.shape[1]
-        rF = ix["fan"].tolist()
-        for k in range(h):
-            for i in range(nt):
-                cf = -2.0 * kf * float(vt[k, i])
-                for cv in vch[:, k].tolist():
-                    cc(rF[k * nt + i], cv, cf)
+        rF = ix["fan"].reshape(h, nt)
+        self._coeffs("fan-V", np.tile(rF.ravel(), nc), np.repeat(vch, nt, axis=1).ravel(),
+                     np.tile((-2.0 * kf * vt).ravel(), nc))
         hs.changeRowsBounds(h * nt, ix["fan"], (-kf * vt * vt).ravel(), np.full(h * nt, np.inf))
         hs.changeRowsBounds(h, ix["heat"], -gh * vbar * dum, inf_h)
         hs.changeRowsBounds(h, ix["cool"], gc * vbar * dum, inf_h)
@@ -462,6 +500,7 @@ class ScpMpcSolver:
         """Constant objective data (dt, k_f, Q_he, penalties, limits) via the Pyomo path once."""
         x = self._numbers(pb, self._trivial_iterate(pb), None)
         self._push_pyomo(x)
+        self._cache = {}            # the Pyomo path rewrote the matrix: the direct path must write everything
 
     # ------------------------------------------------------------------ solve
     def _trivial_iterate(self, pb: MpcProblem) -> dict[str, np.ndarray]:
@@ -470,7 +509,51 @@ class ScpMpcSolver:
         u = np.full(pb.horizon, 22.0 if pb.u_hold_c is None else pb.u_hold_c)
         return self._iterate_from_plan(pb, Plan(v, u, np.zeros((pb.n_rooms, pb.horizon))))
 
+    @staticmethod
+    def _free_u_where_no_flow(pb: MpcProblem, plan: Plan) -> Plan:
+        """Re-seat u of every hour block without any flow where a flow would be useful.
+
+        Where V = 0 the value of u changes nothing, but it sets the LP's linearisation: the flow's
+        effect on the rooms is rho sigma (u - T) and on the coil power rho sigma |u - m| / eta, both
+        linear in u with the slope at the iterate. An arbitrary u (12 degC left from a cooling hour
+        in winter, or kept from a hot afternoon at night) makes every flow look useless, and the LP
+        cannot see that u and V together help: this is a saddle of the bilinear model at V = 0. The
+        block's u is therefore moved to the value that makes a flow most useful for what the rooms
+        need at the iterate (the objective of the plan is unchanged):
+
+        * rooms below the lower edge of their comfort band (heating): u = u_max;
+        * otherwise (cooling): u = T_ex if the outdoor air is cooler than the rooms (free cooling:
+          u = T_mx at r = 0 costs no coil power), else u_min.
+        """
+        u = np.asarray(plan.supply_temp_c, float).copy()
+        vt = np.asarray(plan.flow_m3_s, float).sum(axis=0)
+        nb = pb.new_block().copy()
+        held = not nb[0]
+        nb[0] = True
+        block = np.cumsum(nb) - 1
+        tex = np.asarray(pb.t_out_c, float)
+        empty = [b for b in range(int(block[-1]) + 1) if not (b == 0 and held) and np.all(vt[block == b] <= 1e-9)]
+        if not empty:
+            return plan
+        t, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), room_flows(pb, plan.flow_m3_s), u,
+                        np.asarray(plan.heater_duty, float), tex, pb.occ(), pb.params(), n_sub=pb.n_sub, tau_s=pb.tau_s,
+                        single_region=pb.single_region)
+        t_low = float(np.mean(pb.t_low_c))
+        for b in empty:
+            ks = np.flatnonzero(block == b)
+            t_room = float(t[:, ks + 1].mean())
+            t_ex = float(tex[ks].mean())
+            if t_room < t_low:
+                val = pb.supply_temp_max_c
+            elif t_ex < t_room:
+                val = t_ex
+            else:
+                val = pb.supply_temp_min_c
+            u[ks] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
+        return Plan(plan.flow_m3_s, u, plan.heater_duty)
+
     def _iterate_from_plan(self, pb: MpcProblem, plan: Plan) -> dict[str, np.ndarray]:
+        plan = self._free_u_where_no_flow(pb, plan)
         ev = evaluate(pb, Plan(plan.flow_m3_s, plan.supply_temp_c, plan.heater_duty))
         t_ret = 0.5 * (ev.t_c[:, :-1] + ev.t_c[:, 1:]).mean(axis=0)
         _, t_mx = best_mixing(pb, np.asarray(plan.supply_temp_c, float), t_ret, np.asarray(pb.t_out_c, float))
@@ -493,7 +576,10 @@ class ScpMpcSolver:
         return Plan(v, u, s)
 
     def _run_qp(self, time_left_s: float = 1e9) -> tuple[bool, str, float]:
-        self.highs.setOptionValue("time_limit", max(float(time_left_s), 1e-3))
+        # HiGHS compares time_limit with the CUMULATIVE run time of this Highs object (all earlier
+        # run() calls; ERGO-Code/HiGHS issues #1331, #1477), so the limit is offset by getRunTime().
+        # Without the offset, every solve after ~time_budget_s of total HiGHS time hit kTimeLimit.
+        self.highs.setOptionValue("time_limit", float(self.highs.getRunTime()) + max(float(time_left_s), 1e-3))
         t0 = time.perf_counter()
         self.highs.run()
         st = self.highs.getModelStatus()
@@ -517,11 +603,11 @@ class ScpMpcSolver:
                    D=sol[ix["D_all"]].reshape(n, h + 1))
         return out, float(self.highs.getInfo().objective_function_value)
 
-    def _polish(self, pb: MpcProblem, it: dict, merit: float) -> tuple[dict, float, float]:
+    def _polish(self, pb: MpcProblem, it: dict, merit: float, first: bool = False) -> tuple[dict, float, float]:
         """Exact LP in (u, m, S, w, states) for the iterate's fixed flows; keep it if not worse."""
         x = self._numbers(pb, it, None)
         if self.opt.update == "direct":
-            self._push_direct(x, False)
+            self._push_direct(x, first)
         else:
             self._push_pyomo(x)
         ok, _, dt = self._run_qp()
@@ -546,6 +632,11 @@ class ScpMpcSolver:
         it = self._iterate_from_plan(pb, self._sanitize(pb, warm)) if warm is not None else self._trivial_iterate(pb)
         merit = it["ev"].objective
         history = [merit]
+        if o.polish_first:
+            it, merit, dt = self._polish(pb, it, merit, first=first)
+            first = False            # the polish push wrote the static rows (comfort, zone, SPOT bounds)
+            highs_s += dt
+            history.append(merit)
         radius = o.radius_init
         status = "max-iter"
         n_qp = 0
@@ -577,6 +668,18 @@ class ScpMpcSolver:
             cand = self._iterate_from_plan(pb, Plan(sol["V"], sol["u"], sol["S"]))
             actual = merit - cand["ev"].objective
             ratio = actual / predicted
+            if o.soc and ratio < o.soc_below_ratio:
+                # Second-order correction. The LP rides the comfort edge with its linearised states, so a
+                # good flow step is often rejected for a few hundredths of a kelvin of true violation
+                # (x M_c = 100 kWh/K). With the candidate's flows fixed the model is exact: re-solve
+                # (u, m, S, w) for them and judge that point instead.
+                cand2, merit2, dt = self._polish(pb, cand, np.inf)
+                highs_s += dt
+                n_qp += 1
+                if merit2 < cand["ev"].objective:
+                    cand = cand2
+                    actual = merit - merit2
+                    ratio = actual / predicted
             if self.debug:
                 print(f"it {k_it} radius {radius:.4g} pred {predicted:.4g} act {actual:.4g} ratio {ratio:.3f} "
                       f"dV {np.max(np.abs(sol['V'] - it['V'])):.3g} du {np.max(np.abs(sol['u'] - it['u'])):.3g}")
