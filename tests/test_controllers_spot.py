@@ -82,3 +82,12 @@ def test_spot_heater_duty_rule():
                        q_he_kw=p.q_he_kw) == pytest.approx(0.5)
     assert heater_duty(15.0, 15.0, 21.0, alpha_in_kw_k=p.alpha_in_kw_k, q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw) == 1.0
     assert heater_duty(23.0, 22.5, 21.0, alpha_in_kw_k=p.alpha_in_kw_k, q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw) == 0.0
+
+
+def test_setback_schedule_holds_room_limits_outside_hours():
+    c = make_controller("schedule-setback", ctx("winter"))
+    assert c.decide(obs(3.0, t_oc=20.0)).room_flow_m3_s.sum() == 0.0        # warm enough: idle
+    cold = c.decide(obs(3.0, t_oc=17.0))
+    assert cold.supply_temp_c == 30.0 and cold.room_flow_m3_s.sum() > 0.236   # heats towards 18.5 degC
+    day = c.decide(obs(10.0, t_oc=17.0))
+    assert day.supply_temp_c == 20.0 and day.room_flow_m3_s.sum() == pytest.approx(5 * 0.236)  # paper values 09-18

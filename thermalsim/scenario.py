@@ -19,7 +19,7 @@ from thermalsim.physics.comfort import SEASON_BANDS_C, ComfortBand
 TICK_S = 30
 TICKS_PER_DAY = 86400 // TICK_S
 PLANT_MODELS = ("two-region-conserving", "two-region-literal", "single-region")
-CONTROLLER_KINDS = ("schedule", "schedule-original", "reactive", "mpc-ns", "mpc-sa")
+CONTROLLER_KINDS = ("schedule", "schedule-original", "schedule-setback", "reactive", "mpc-ns", "mpc-sa")
 UNCERTAINTY_LEVELS = ("none", "low", "medium", "high")
 
 

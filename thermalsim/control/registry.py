@@ -16,6 +16,11 @@ def _schedule_original(ctx: ControllerContext) -> Controller:
     return ScheduleController(ctx, "original")
 
 
+def _schedule_setback(ctx: ControllerContext) -> Controller:
+    from thermalsim.control.schedule import ScheduleController
+    return ScheduleController(ctx, "setback")
+
+
 def _reactive(ctx: ControllerContext) -> Controller:
     from thermalsim.control.reactive import ReactiveController
     return ReactiveController(ctx)
@@ -34,6 +39,7 @@ def _mpc_sa(ctx: ControllerContext) -> Controller:
 CONTROLLERS: dict[str, Callable[[ControllerContext], Controller]] = {
     "schedule": _schedule,
     "schedule-original": _schedule_original,
+    "schedule-setback": _schedule_setback,
     "reactive": _reactive,
     "mpc-ns": _mpc_ns,
     "mpc-sa": _mpc_sa,
