@@ -1,7 +1,7 @@
 """HiGHS SCP against IPOPT on recorded instances.
 
-* Fast (default): 4 instances (summer and winter, occupied) against the best-of-starts IPOPT
-  objective recorded in ``ipopt_reference.json`` (written by ``make_ipopt_reference.py``, which
+* Default: every instance file (40) against the best-of-starts IPOPT objective recorded in
+  ``ipopt_reference.json`` (written by ``make_ipopt_reference.py``, which
   runs ``reference.best_of_starts`` on every instance file).
 * Slow (``-m slow``): every instance file (40; winter and summer, occupied and empty) against
   IPOPT run live from all standard starts (cold, warm-shifted, four constant plans).
@@ -23,7 +23,6 @@ from thermalsim.control.mpc.scp import ScpMpcSolver, ScpOptions
 from conftest import INSTANCE_DIR, load_instance
 
 REFERENCE = json.loads((Path(__file__).parent / "ipopt_reference.json").read_text(encoding="utf-8"))
-FAST = ["summer-ns-0900-morning", "summer-sa-1700-afternoon", "winter-ns-1200-midday", "winter-sa-0900-morning"]
 
 
 def _check(res, best_obj: float, best_viol: float) -> None:
@@ -47,8 +46,8 @@ def test_winter_midday_within_1pct_of_ipopt_live(winter_midday) -> None:
     assert res.evaluation.max_violation <= 1e-6
 
 
-@pytest.mark.parametrize("name", FAST)
-def test_fast_subset_within_1pct_of_recorded_best_ipopt(name: str) -> None:
+@pytest.mark.parametrize("name", sorted(p.stem for p in INSTANCE_DIR.glob("*.json")))
+def test_every_instance_within_1pct_of_recorded_best_ipopt(name: str) -> None:
     pb, warm = load_instance(name)
     res = ScpMpcSolver(pb).solve(pb, warm)
     ref = REFERENCE[name]

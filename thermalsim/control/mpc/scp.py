@@ -80,7 +80,7 @@ class ScpOptions:
     update: str = "direct"             # "direct" | "pyomo"
     polish: bool = True
     polish_every: bool = False         # exact fixed-flow LP after every accepted step
-    polish_first: bool = False         # exact fixed-flow LP at the start point (optimal u, S for its flows)
+    polish_first: bool = True          # exact fixed-flow LP at the start point (optimal u, S for its flows)
     soc_below_ratio: float = 0.75      # SOC when the ratio is below this (0 = never)
     soc: bool = True                   # second-order correction: a step that fails the ratio test is
                                        # re-tried with its flows fixed and (u, m, S, w) re-optimised exactly
