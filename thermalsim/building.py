@@ -188,7 +188,7 @@ def building_from_dict(doc: Mapping[str, Any], path: Path | str | None = None) -
 
 
 def load_building(path: str | Path) -> Building:
-    """Load and validate a building TOML file (see docs/building-format.md)."""
+    """Load and validate a building TOML file (format: docs/scenario-format.md, "Building files")."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
