@@ -59,7 +59,7 @@ def _num(v: float) -> str:
 
 def building_toml_text(fit: FitResult, *, name: str, room_id: str = "room1", zone_id: str = "zone1",
                        header: Sequence[str] = (), two_region: FitResult | None = None) -> str:
-    """A building TOML (docs/building-format.md) with one zone, one room and the fitted parameters.
+    """A building TOML (docs/scenario-format.md, "Building files") with one zone, one room and the fitted parameters.
 
     The plant's per-room ``params`` receive C, alpha_ex and the load split q_oc = q_ap = Q/2.
     The heating gain and solar aperture have no counterpart in the VAV plant (it heats with
