@@ -40,7 +40,7 @@ DEFAULT_LIMIT_MARGIN_K = 0.01
 KNOWN_OPTIONS = {
     "horizon_steps", "time_budget_s", "model_params", "spot_devices", "spot_only_occupied", "comfort_margin_k",
     "occupant_heat_comfort", "limit_margin_k",
-    "penalty_comfort_kwh_per_k", "penalty_limits_kwh_per_k", "scp_update", "scp_max_iter",
+    "penalty_comfort_kwh_per_k", "penalty_limits_kwh_per_k", "scp_update", "scp_max_iter", "scp_polish_first",
 }
 
 
@@ -154,7 +154,8 @@ class MpcController:
             raise ValueError(f"unknown MPC option(s) {unknown}; known: {sorted(KNOWN_OPTIONS)}")
         self._scp_options = ScpOptions(time_budget_s=float(opts.get("time_budget_s", 20.0)),
                                        update=str(opts.get("scp_update", "direct")),
-                                       max_iter=int(opts.get("scp_max_iter", 40)))
+                                       max_iter=int(opts.get("scp_max_iter", 40)),
+                                       polish_first=bool(opts.get("scp_polish_first", True)))
 
     def decide(self, obs: Observation) -> Decision:
         prev_u = obs.previous.supply_temp_c if obs.previous is not None else self._last_u
