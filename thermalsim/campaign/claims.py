@@ -86,11 +86,15 @@ def evaluate_claims(winter: pd.DataFrame, summer: pd.DataFrame) -> list[Claim]:
                              "(100 -> 93 %).", ours, "agrees" if ok else "disagrees"))
             ins_ns, ins_sa = r.loc[(ns, hi), "inside_pct"], r.loc[(sa, hi), "inside_pct"]
             sd_ns, sd_sa = r.loc[(ns, hi), "robust_std_pct"], r.loc[(sa, hi), "robust_std_pct"]
+            spread_known = np.isfinite(sd_ns) and np.isfinite(sd_sa)
+            if spread_known:
+                verdict = "agrees" if (ins_sa > ins_ns and sd_sa <= sd_ns) else "disagrees"
+            else:   # one day: no spread over days; judge the acceptable-region share only
+                verdict = "partly (one day: no spread)" if ins_sa > ins_ns else "disagrees"
             out.append(Claim(4, f"({season}) at 20 %: SA spread sigma ~5 % vs NS ~16 %; SA in the acceptable region "
                              "95 % of the time vs 83 % for NS.",
                              f"at {hi:g} %: robustness std over days NS {sd_ns:.1f}, SA {sd_sa:.1f}; inside NS "
-                             f"{ins_ns:.0f} %, SA {ins_sa:.0f} %",
-                             "agrees" if (ins_sa > ins_ns and not (sd_sa > sd_ns)) else "disagrees"))
+                             f"{ins_ns:.0f} %, SA {ins_sa:.0f} %", verdict))
         else:
             out.append(Claim(3, f"({season}) NS vs SA robustness", "-", "not tested"))
 
@@ -114,7 +118,9 @@ def evaluate_claims(winter: pd.DataFrame, summer: pd.DataFrame) -> list[Claim]:
         ns = tt[(tt["strategy"] == "mpc-ns") & (tt["error_pct"] == hi)]
         sch = tt[(tt["strategy"] == "schedule") & (tt["error_pct"] == 0)]
         if len(ns) and len(sch):
-            worse = (ns[DISC].mean() > sch[DISC].mean()) or (ns[ENERGY].mean() > sch[ENERGY].mean())
+            # worse = less comfortable, or more energy without being clearly more comfortable
+            d_ns, d_sch = ns[DISC].mean(), sch[DISC].mean()
+            worse = d_ns > d_sch or (ns[ENERGY].mean() > sch[ENERGY].mean() and d_ns >= d_sch - 5.0)
             out.append(Claim(6, f"({season}) at high error, MPC without SPOT can do worse than the static schedule.",
                              f"NS at {hi:g} %: {ns[ENERGY].mean():.1f} kWh / {ns[DISC].mean():.1f} %; schedule "
                              f"{sch[ENERGY].mean():.1f} kWh / {sch[DISC].mean():.1f} %",
