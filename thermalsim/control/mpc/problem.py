@@ -177,28 +177,24 @@ class MpcProblem:
 
         Delta's map is flow-free (dynamics.py), so this part, Delta^occ_{k+1} = b^N Delta^occ_k + l_c,k
         with Delta^occ_0 = 0, does not depend on any decision. Zero for the single-region model."""
-        n, h = self.n_rooms, self.horizon
-        out = np.zeros((n, h + 1))
-        if self.single_region:
-            return out
-        mp = interval_map(np.zeros((n, h)), np.asarray(self.t_out_c, float)[None, :], self.occ(), self.params(),
-                          n_sub=self.n_sub, tau_s=self.tau_s)
-        for k in range(h):
-            out[:, k + 1] = mp.b_n[:, k] * out[:, k] + mp.l_c[:, k]
-        return out
+        return self._delta_response(lambda mp, k: mp.l_c[:, k])
 
     def heater_offset_k(self, heater_duty: np.ndarray) -> np.ndarray:
         """(n_rooms, H+1) part of Delta caused by the planned SPOT heater duty of the horizon (linear in S;
         Delta^S_{k+1} = b^N Delta^S_k + l_s S_k, Delta^S_0 = 0). Used by the robust lower comfort bound."""
+        s = np.asarray(heater_duty, float)
+        return self._delta_response(lambda mp, k: mp.l_s[:, k] * s[:, k])
+
+    def _delta_response(self, drive) -> np.ndarray:
+        """(n_rooms, H+1) flow-free Delta recurrence from 0: D_{k+1} = b^N D_k + drive(map, k)."""
         n, h = self.n_rooms, self.horizon
         out = np.zeros((n, h + 1))
         if self.single_region:
             return out
         mp = interval_map(np.zeros((n, h)), np.asarray(self.t_out_c, float)[None, :], self.occ(), self.params(),
                           n_sub=self.n_sub, tau_s=self.tau_s)
-        s = np.asarray(heater_duty, float)
         for k in range(h):
-            out[:, k + 1] = mp.b_n[:, k] * out[:, k] + mp.l_s[:, k] * s[:, k]
+            out[:, k + 1] = mp.b_n[:, k] * out[:, k] + drive(mp, k)
         return out
 
     def comfort_bounds_at(self, e: int) -> tuple[np.ndarray, np.ndarray]:
