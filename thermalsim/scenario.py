@@ -14,12 +14,13 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from thermalsim.building import Building, ConfigError, load_building, toml_value as _val
+from thermalsim.control.registry import SPECS, controller_spec
 from thermalsim.physics.comfort import SEASON_BANDS_C, ComfortBand
 
 TICK_S = 30
 TICKS_PER_DAY = 86400 // TICK_S
 PLANT_MODELS = ("two-region-conserving", "two-region-literal", "single-region")
-CONTROLLER_KINDS = ("schedule", "schedule-original", "schedule-setback", "reactive", "mpc-ns", "mpc-sa")
+CONTROLLER_KINDS = tuple(SPECS)     # declared in thermalsim/control/registry.py
 UNCERTAINTY_LEVELS = ("none", "low", "medium", "high")
 
 
@@ -200,6 +201,12 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     options = ct.get("options", {})
     if not isinstance(options, Mapping):
         raise ConfigError(path, "controller.options", "must be a table")
+    spec = controller_spec(kind)
+    bad = spec.unknown_options(options)
+    if bad:
+        accepted = f"accepted: {sorted(spec.options)}" if spec.options else "it takes no options"
+        raise ConfigError(path, f"controller.options.{bad[0]}",
+                          f"controller {kind!r} has no option {bad[0]!r} ({accepted})")
     period_s = _val(ct, "decision_period_s", int, path, "controller.decision_period_s", 600)
     if period_s != 600:
         # the forecast rule (20 samples per interval) and the MPC's composed model are 10-min

@@ -30,6 +30,7 @@ import numpy as np
 
 from thermalsim.control.base import ControllerContext, Decision, Observation
 from thermalsim.control.mpc.dynamics import PLANT_MODELS
+from thermalsim.control.mpc.options import MPC_OPTIONS
 from thermalsim.control.mpc.problem import MpcProblem, Plan, room_flows
 from thermalsim.control.mpc.scp import ScpMpcSolver, ScpOptions, ScpResult
 from thermalsim.physics.comfort import P1
@@ -37,11 +38,7 @@ from thermalsim.physics.comfort import P1
 DEFAULT_COMFORT_MARGIN_K = 0.05
 DEFAULT_OCCUPANT_HEAT_COMFORT = "robust"
 DEFAULT_LIMIT_MARGIN_K = 0.01
-KNOWN_OPTIONS = {
-    "horizon_steps", "time_budget_s", "model_params", "spot_devices", "spot_only_occupied", "comfort_margin_k",
-    "occupant_heat_comfort", "limit_margin_k",
-    "penalty_comfort_kwh_per_k", "penalty_limits_kwh_per_k", "scp_update", "scp_max_iter", "scp_polish_first",
-}
+KNOWN_OPTIONS = frozenset(MPC_OPTIONS)
 
 
 def _fit(arr: np.ndarray, h: int) -> np.ndarray:
