@@ -8,6 +8,8 @@ import sys
 from pathlib import Path
 
 from thermalsim.building import ConfigError
+from thermalsim.exitcodes import ExitCode
+from thermalsim.outputs import OutputError
 
 log = logging.getLogger("thermalsim")
 
@@ -156,15 +158,18 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
         return int(args.func(args) or 0)
+    except OutputError as exc:                 # disk full, unwritable folder: names the path
+        print(f"error: {exc}", file=sys.stderr)
+        return ExitCode.OUTPUT_ERROR
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     except (ValueError, LookupError) as exc:   # data errors (weather gaps, occupancy files, no candidate, ...)
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
 
 
 if __name__ == "__main__":
