@@ -14,7 +14,7 @@ from thermalsim.protocols.codec import ProtocolError, register
 __all__ = [
     "Header", "Tick", "RunControl", "ServiceReady", "ServiceDone", "WeatherActual", "WeatherForecast",
     "OccupancyActual", "OccupancyForecast", "OccupancyDayPlan", "RoomStates", "AhuCommand", "AhuState", "SpotCommand",
-    "ErrorReport", "PROTOCOL_VERSION",
+    "ErrorReport", "Diagnostics", "PROTOCOL_VERSION",
 ]
 
 #: Bumped on any incompatible change of any message; services refuse to join a run of another.
@@ -267,3 +267,19 @@ class ErrorReport(Header):
     SCHEMA_VERSION = 1
     topic: str = F(description="key expression the bad message arrived on")
     reason: str = F(description="what was wrong, naming the field")
+
+
+@register
+@dataclass(frozen=True)
+class Diagnostics(Header):
+    """Wall-clock and CPU figures of a service's work for tick k (e.g. one MPC solve).
+
+    Diagnostics only: these numbers depend on the machine and its load, so they never feed a
+    result, and recording-identity checks skip the ``diag/`` topics (docs/causality.md).
+    """
+
+    SCHEMA_NAME = "thermalsim.Diagnostics"
+    SCHEMA_VERSION = 1
+    wall_ms: float = F("ms", 0.0, None, "wall-clock time of the work")
+    cpu_ms: float = F("ms", 0.0, None, "CPU time of the work (this process)")
+    detail: str = F(description="what was timed, free text")

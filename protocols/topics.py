@@ -25,7 +25,11 @@ TOPIC_TYPES: dict[str, type] = {
     "plant/ahu": m.AhuState,
     "control/ahu": m.AhuCommand,
     "spot/{room}/command": m.SpotCommand,
+    "diag/{service}": m.Diagnostics,       # machine-dependent timings: skipped by identity checks
 }
+
+#: topic prefixes whose content depends on the machine (wall clock), never on the scenario
+DIAGNOSTIC_PREFIXES: tuple[str, ...] = ("diag/",)
 
 
 @lru_cache(maxsize=4096)
