@@ -209,7 +209,9 @@ class AhuCommand(Header):
     room_ids: tuple[str, ...] = F(description="rooms, in building order")
     room_flow_m3_s: tuple[float, ...] = F("m3/s", 0.0, 20.0, "supply flow into each room")
     valid_ticks: int = F("tick", 1, None, "ticks this command holds")
-    status: str = F(description="ok, or the fallback taken", choices=("ok", "fallback-shifted", "fallback-schedule"))
+    status: str = F(description="ok; wallclock-guard (a solver's wall-clock safety net stopped it: machine-dependent);"
+                                " or the fallback taken",
+                    choices=("ok", "wallclock-guard", "fallback-shifted", "fallback-schedule"))
     comfort_slack_k: float = F("K", 0.0, None, "largest comfort-constraint slack in the plan")
     planned_heater_duty: tuple[float, ...] = F("", 0.0, 1.0, "SA plan: heater duty per room (first step)")
     planned_fan_effect_pmv: tuple[float, ...] = F("", 0.0, 1.0, "SA plan: fan cooling effect per room (first step)")

@@ -7,21 +7,54 @@ published at tick k and holds for ``decision_period_ticks`` ticks. The supply te
 change only on the hour (paper §3.3): at other decisions the previous u is kept. An exception
 in a controller never stops the run: the schedule controller's command is used and the fault
 is recorded (status 'fallback-schedule', an ErrorReport).
+
+Every number of the published command is projected onto the bounds its message schema states
+before encoding (``project_onto_schema``; moves above 1e-9 are counted in the note), so rounding
+in a controller never stops a run. The wall-clock and CPU time of each decision go to the
+diagnostics topic ``diag/controller`` (machine-dependent, skipped by identity checks), never into
+the command.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
+import time
+from typing import Any
 
 import numpy as np
 
 from thermalsim.control.base import ControllerContext, Decision, Observation
 from thermalsim.control.registry import make_controller
 from thermalsim.control.schedule import ScheduleController
-from thermalsim.protocols import AhuCommand, ErrorReport
+from thermalsim.protocols import AhuCommand, Diagnostics, ErrorReport
 from thermalsim.runtime.core import Outbound, ServiceCore
 from thermalsim.scenario import TICK_S, Scenario
 
 log = logging.getLogger(__name__)
+
+#: a projection onto a schema bound larger than this is reported in the command's note
+PROJECTION_REPORT_TOL = 1e-9
+
+
+def project_onto_schema(cls: type, values: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """Clip every number (and every number of a tuple) of ``values`` onto the minimum/maximum the
+    message type ``cls`` declares for that field; returns the values and the moves > 1e-9."""
+    out = dict(values)
+    moved: list[str] = []
+    for f in dataclasses.fields(cls):
+        lo, hi = f.metadata.get("minimum"), f.metadata.get("maximum")
+        if f.name not in out or (lo is None and hi is None):
+            continue
+        v = out[f.name]
+        scalar = isinstance(v, float)
+        if not scalar and not (isinstance(v, tuple) and all(isinstance(x, float) for x in v)):
+            continue
+        arr = np.asarray([v] if scalar else v, dtype=float)
+        clipped = np.clip(arr, -np.inf if lo is None else lo, np.inf if hi is None else hi)
+        for i in np.flatnonzero(np.abs(clipped - arr) > PROJECTION_REPORT_TOL):
+            moved.append(f"{f.name}{'' if scalar else f'[{i}]'} {arr[i]!r}->{clipped[i]!r}")
+        out[f.name] = float(clipped[0]) if scalar else tuple(float(x) for x in clipped)
+    return out, moved
 
 
 def controller_context(sc: Scenario) -> ControllerContext:
@@ -91,6 +124,7 @@ class ControllerCore(ServiceCore):
         occ_now = np.array(self.inbox.get("occupancy/actual", tick).occupied, dtype=np.uint8)
         if self.is_decision(tick):
             obs = self.observation(tick)
+            wall0, cpu0 = time.perf_counter(), time.process_time()
             try:
                 decision = self.controller.decide(obs)
             except Exception as exc:  # a controller fault must not stop the building
@@ -111,18 +145,34 @@ class ControllerCore(ServiceCore):
                                 decision.status, decision.comfort_slack_k, decision.planned_heater_duty,
                                 decision.planned_fan_effect_pmv, note)
             self.previous = decision
-            out.append(("control/ahu", AhuCommand(
-                run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-                controller=self.controller.name, supply_temp_c=float(u),
-                recirc_fraction=float(decision.recirc_fraction), room_ids=self.rooms,
-                room_flow_m3_s=tuple(float(v) for v in decision.room_flow_m3_s),
-                valid_ticks=self.sc.decision_period_ticks, status=decision.status,
-                comfort_slack_k=float(max(decision.comfort_slack_k, 0.0)),
-                planned_heater_duty=tuple(float(x) for x in decision.planned_heater_duty),
-                planned_fan_effect_pmv=tuple(float(x) for x in decision.planned_fan_effect_pmv),
-                note=note[:1000],
-            )))
+            out.append(("control/ahu", self._command(tick, decision)))
+            out.append(self._diagnostics(tick, time.perf_counter() - wall0, time.process_time() - cpu0))
             self.recent = occ_now.copy()      # recent = measured occupancy since this decision
         else:
             self.recent = np.maximum(self.recent, occ_now)
         return out
+
+    # ----- publication: the command inside its schema bounds, and the decision's timings -----
+    def _command(self, tick: int, decision: Decision) -> AhuCommand:
+        values, moved = project_onto_schema(AhuCommand, dict(
+            supply_temp_c=float(decision.supply_temp_c), recirc_fraction=float(decision.recirc_fraction),
+            room_flow_m3_s=tuple(float(v) for v in decision.room_flow_m3_s),
+            comfort_slack_k=float(max(decision.comfort_slack_k, 0.0)),
+            planned_heater_duty=tuple(float(x) for x in decision.planned_heater_duty),
+            planned_fan_effect_pmv=tuple(float(x) for x in decision.planned_fan_effect_pmv)))
+        note = decision.note
+        if moved:
+            note = f"{note}; {len(moved)} value(s) projected onto the schema bounds: " + ", ".join(moved[:4])
+        return AhuCommand(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+                          controller=self.controller.name, room_ids=self.rooms,
+                          valid_ticks=self.sc.decision_period_ticks, status=decision.status, note=note[:1000],
+                          **values)
+
+    def _diagnostics(self, tick: int, wall_s: float, cpu_s: float) -> tuple[str, Diagnostics]:
+        detail = f"{self.controller.name} decision"
+        extra = getattr(self.controller, "last_diagnostic_detail", "")
+        if extra:
+            detail = f"{detail}: {extra}"
+        return ("diag/controller", Diagnostics(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+                                               wall_ms=max(wall_s, 0.0) * 1e3, cpu_ms=max(cpu_s, 0.0) * 1e3,
+                                               detail=detail[:500]))

@@ -167,7 +167,7 @@ def test_stable_keys_of_a_one_day_run(make_run):
         "ener_per_day_kwh", "disc_pct_pooled", "disc_pct_pooled_tol001",
         "disc_pct_room1", "disc_pct_room1_tol001", "disc_pct_room2", "disc_pct_room2_tol001",
         "occ_samples_pooled", "occ_samples_room1", "occ_samples_room2",
-        "tdis_kh", "tdis_room1_kh", "tdis_room2_kh", "disc_max_k",
+        "tdis_kh", "tdis_room1_kh", "tdis_room2_kh", "disc_max_k", "ctrl_wallclock_guard_n",
     ]
     assert all(isinstance(v, float) for v in k.values())
     # nobody there: discomfort NaN with a reason, degree-hours 0
@@ -260,3 +260,22 @@ def test_slices_must_be_consecutive(random_run):
         acc.update(slice_run(random_run, 101, 200))
     with pytest.raises(ValueError, match="expected 3000"):
         acc.update(slice_run(random_run, 50, 200))
+
+
+def test_wallclock_guard_commands_flag_the_run_in_batch_and_in_slices(random_run):
+    """A command decided by a wall-clock safety net is counted (ctrl_wallclock_guard_n), once per command."""
+    from dataclasses import replace
+
+    from thermalsim.metrics.kpis import wallclock_guard_commands
+    status = [(k, "ok", 0.0) for k in range(0, random_run.n_ticks, 20)]
+    status[3] = (60, "wallclock-guard", 0.0)
+    status[200] = (4000, "wallclock-guard", 0.0)
+    run = replace(random_run, controller_status=status)
+    assert wallclock_guard_commands(status, 0, 59) == 0 and wallclock_guard_commands(status, 60, 4000) == 2
+    assert compute_kpis(run)["ctrl_wallclock_guard_n"] == 2.0
+    assert compute_kpis(random_run)["ctrl_wallclock_guard_n"] == 0.0
+    acc = KpiAccumulator.for_run(run)
+    for a, b in ((0, 61), (61, 3999), (3999, run.n_ticks)):
+        acc.update(slice_run(run, a, b))
+    assert acc.result()["ctrl_wallclock_guard_n"] == 2.0
+    assert kpi_unit("ctrl_wallclock_guard_n") == "commands"

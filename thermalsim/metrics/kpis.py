@@ -305,6 +305,20 @@ def slice_run(run: RunData, start: int, stop: int) -> RunData:
     return replace(run, **changes)
 
 
+#: status of a command whose solve a controller's wall-clock safety net stopped (protocols: AhuCommand.status)
+WALLCLOCK_GUARD_STATUS = "wallclock-guard"
+
+
+def wallclock_guard_commands(controller_status: Sequence[tuple[int, str, float]], first_tick: int,
+                             last_tick: int) -> int:
+    """Commands of ticks [first_tick, last_tick] whose values a wall-clock safety net decided.
+
+    Such a command depends on the machine and its load, so a run with any is flagged
+    (``ctrl_wallclock_guard_n`` > 0, docs/kpis.md §5): its recording is not reproducible."""
+    return sum(1 for tick, status, _ in controller_status
+               if status == WALLCLOCK_GUARD_STATUS and first_tick <= tick <= last_tick)
+
+
 @dataclass
 class _Stats:
     """Sufficient statistics of one day (or of a whole window)."""
@@ -375,6 +389,7 @@ class KpiAccumulator:
         self._days: dict[int, _Stats] = {}
         self._next_s: int | None = None
         self._n_seen = 0
+        self._guard_commands = 0
 
     @classmethod
     def for_run(cls, run: RunData, *, tolerances_k: Iterable[float] = DEFAULT_TOLERANCES_K,
@@ -406,6 +421,8 @@ class KpiAccumulator:
                              "(slices must be consecutive, without gaps or overlaps)")
         self._next_s = int(ts[-1]) + self.tick_s
         self._n_seen += n
+        self._guard_commands += wallclock_guard_commands(part.controller_status, int(ts[0]) // self.tick_s,
+                                                         int(ts[-1]) // self.tick_s)
         day = ts // 86400 - self.warmup_days
         pmv = pmv_series(part.t_oc_c, part.fan_speed_m_s)
         d, occ = _checked_discomfort(pmv, part.occupied, self.pmv_low, self.pmv_high)
@@ -471,6 +488,7 @@ class KpiAccumulator:
     def result(self) -> dict[str, float]:
         """The KPI dict (docs/kpis.md) of the ticks seen so far."""
         out = self._stats_kpis(self._total())
+        out["ctrl_wallclock_guard_n"] = float(self._guard_commands)   # warm-up included: flags the whole run
         if len(self._days) > 1:
             for di in sorted(self._days):
                 day = self._stats_kpis(self._days[di])
@@ -546,4 +564,6 @@ def kpi_unit(key: str) -> str:
         return "samples"
     if base == "n_days":
         return "day"
+    if base == "ctrl_wallclock_guard_n":
+        return "commands"
     return ""

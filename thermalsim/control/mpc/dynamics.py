@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg.lapack import dgtsv as _dgtsv
 
 PLANT_MODELS: tuple[str, ...] = ("two-region-conserving", "single-region")
 
@@ -72,6 +73,26 @@ class IntervalMap:
     l_c: np.ndarray
 
 
+def delta_map(occupied: ArrayLike, p: RoomModelParams, *, n_sub: int, tau_s: float,
+              shape: tuple[int, ...] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The flow-free 10-min map of the occupied-region offset: Delta_N = b_n Delta_0 + l_s S + l_c.
+
+    b = 1 - tau alpha_in / C_oc per substep (paper Eq. 5 in the conserving form), so
+    b_n = b^N, l_s = (1 - b^N)/(1 - b) tau Q_he / C_oc [K per unit duty] and
+    l_c = (1 - b^N)/(1 - b) tau Q_oc O / C_oc [K]. Arrays broadcast to ``shape`` (default: that of
+    ``occupied`` with the parameters). This is the only place the Delta recurrence is written.
+    """
+    o = np.asarray(occupied, dtype=float)
+    shape = np.broadcast(o, p.c_oc).shape if shape is None else shape
+    b = 1.0 - tau_s * p.alpha_in / p.c_oc
+    b_n = b ** int(n_sub)
+    geo_n = (1.0 - b_n) / (1.0 - b)
+    l_s = geo_n * tau_s / p.c_oc * p.q_he
+    l_c = geo_n * tau_s / p.c_oc * p.q_oc * o
+    bc = lambda x: np.broadcast_to(x, shape).copy()  # noqa: E731 - local broadcasting helper
+    return bc(b_n), bc(l_s), bc(l_c)
+
+
 def interval_map(
     room_flow_m3_s: ArrayLike, t_out_c: ArrayLike, occupied: ArrayLike, p: RoomModelParams, *,
     n_sub: int, tau_s: float, single_region: bool = False,
@@ -85,67 +106,96 @@ def interval_map(
     occupied : predicted occupancy per room and interval [0/1]
     p : per-room parameters with arrays of shape (n_rooms, 1) so that they broadcast over H
     single_region : use paper Eq. 1 (no occupied region, no SPOT heater) instead of Eqs. 4-7
+
+    The sums over the substeps m = 0..N-1 are written with the powers a^0..a^(N-1), built by a
+    cumulative product (one multiplication per power instead of a ``pow`` call), and the
+    v-independent factors (powers of b) as vectors: every sum is then one multiply-and-sum over
+    the last axis. No closed form (1 - a^N)/(1 - a) is used: a and b may coincide for some flow.
     """
     v = np.asarray(room_flow_m3_s, dtype=float)
     t_ex = np.asarray(t_out_c, dtype=float)
     o = np.asarray(occupied, dtype=float)
     n = int(n_sub)
+    shape = np.broadcast(v, t_ex, o, p.c_room).shape
     m = np.arange(n, dtype=float)                     # substep index 0..N-1
-    a = 1.0 - tau_s * (p.rho_sigma * v + p.alpha_ex) / p.c_room
-    da = -tau_s * p.rho_sigma / p.c_room * np.ones_like(a)
-    a_e = a[..., None]
-    pw = a_e ** m                                     # a^m, m = 0..N-1
-    pw_m1 = np.where(m > 0, a_e ** np.maximum(m - 1.0, 0.0), 0.0)   # a^(m-1) (0 for m = 0)
+    a = np.broadcast_to(1.0 - tau_s * (p.rho_sigma * v + p.alpha_ex) / p.c_room, shape)
+    da = np.broadcast_to(-tau_s * p.rho_sigma / p.c_room, shape)
+    pw = np.empty(shape + (n,))                       # a^m, m = 0..N-1
+    pw[..., 0] = 1.0
+    if n > 1:
+        pw[..., 1:] = a[..., None]
+        np.cumprod(pw[..., 1:], axis=-1, out=pw[..., 1:])
+    pw_m1 = np.zeros_like(pw)                         # a^(m-1) (0 for m = 0)
+    pw_m1[..., 1:] = pw[..., :-1]
     s_a = pw.sum(-1)
-    d_s_a = (m * pw_m1).sum(-1) * da
-    phi = a ** n
-    d_phi = n * a ** (n - 1) * da
+    d_s_a = (pw_m1 * m).sum(-1) * da
+    phi = pw[..., -1] * a
+    d_phi = n * pw[..., -1] * da
     q_air = p.q_ap + (p.q_oc if single_region else 0.0)
-    e_lin = tau_s / p.c_room * (p.alpha_ex * t_ex + q_air * o)          # e without the v u part
-    g_u = s_a * tau_s * p.rho_sigma * v / p.c_room
-    d_g_u = tau_s * p.rho_sigma / p.c_room * (s_a + v * d_s_a)
-    shape = np.broadcast(a, t_ex, o).shape
+    e_lin = np.broadcast_to(tau_s / p.c_room * (p.alpha_ex * t_ex + q_air * o), shape)   # e without the v u part
+    g_u = s_a * (tau_s * p.rho_sigma / p.c_room) * v
+    d_g_u = (tau_s * p.rho_sigma / p.c_room) * (s_a + v * d_s_a)
     if single_region:
         zeros = np.zeros(shape)
-        c = s_a * e_lin
-        d_c = d_s_a * e_lin
-        return IntervalMap(phi=np.broadcast_to(phi, shape).copy(), psi=zeros, g_u=np.broadcast_to(g_u, shape).copy(),
-                           g_s=zeros.copy(), c=np.broadcast_to(c, shape).copy(),
-                           d_phi=np.broadcast_to(d_phi, shape).copy(), d_psi=zeros.copy(),
-                           d_g_u=np.broadcast_to(d_g_u, shape).copy(), d_g_s=zeros.copy(),
-                           d_c=np.broadcast_to(d_c, shape).copy(), b_n=zeros.copy(), l_s=zeros.copy(),
-                           l_c=zeros.copy())
-    b = 1.0 - tau_s * p.alpha_in / p.c_oc
-    kappa = tau_s * p.alpha_in / p.c_room
-    b_e = np.asarray(b, dtype=float)[..., None]
-    bm = b_e ** m                                     # b^m
-    geo = (1.0 - bm) / (1.0 - b_e)                    # sum_{i<m} b^i
-    rev = n - 1.0 - m                                 # exponent N-1-m
-    a_rev = a_e ** rev
-    a_rev_m1 = np.where(rev > 0, a_e ** np.maximum(rev - 1.0, 0.0), 0.0)
-    k_e = np.asarray(kappa, dtype=float)[..., None]
-    psi = (k_e * a_rev * bm).sum(-1)
-    d_psi = (k_e * rev * a_rev_m1 * bm).sum(-1) * da
-    g_d = (k_e * a_rev * geo).sum(-1)                 # multiplies d
-    d_g_d = (k_e * rev * a_rev_m1 * geo).sum(-1) * da
-    d_occ = tau_s / p.c_oc * p.q_oc * o               # d without the heater part
-    d_per_s = tau_s / p.c_oc * p.q_he                 # d per unit heater duty
-    c = s_a * e_lin + g_d * d_occ
-    d_c = d_s_a * e_lin + d_g_d * d_occ
-    b_n = np.asarray(b, dtype=float) ** n
-    geo_n = (1.0 - b_n) / (1.0 - np.asarray(b, dtype=float))
-    bc = lambda x: np.broadcast_to(x, shape).copy()  # noqa: E731 - local broadcasting helper
+        return IntervalMap(phi=phi, psi=zeros, g_u=np.broadcast_to(g_u, shape).copy(), g_s=zeros.copy(),
+                           c=s_a * e_lin, d_phi=d_phi, d_psi=zeros.copy(), d_g_u=np.broadcast_to(d_g_u, shape).copy(),
+                           d_g_s=zeros.copy(), d_c=d_s_a * e_lin, b_n=zeros.copy(), l_s=zeros.copy(), l_c=zeros.copy())
+    b = np.broadcast_to(1.0 - tau_s * p.alpha_in / p.c_oc, shape)[..., :1, None]   # (..., 1, 1): flow-free
+    kappa = np.broadcast_to(tau_s * p.alpha_in / p.c_room, shape)
+    bm = b ** m                                       # b^m, (..., N)
+    geo = (1.0 - bm) / (1.0 - b)                      # sum_{i<m} b^i
+    # sums over m of a^(N-1-m) x_m = sums over i of a^i x_(N-1-i): reverse the v-free factor instead
+    bm_rev, geo_rev = bm[..., ::-1], geo[..., ::-1]
+    i_idx = m                                         # exponent of a in the reversed sums
+    psi = kappa * (pw * bm_rev).sum(-1)
+    d_psi = kappa * (pw_m1 * (i_idx * bm_rev)).sum(-1) * da
+    g_d = kappa * (pw * geo_rev).sum(-1)              # multiplies d
+    d_g_d = kappa * (pw_m1 * (i_idx * geo_rev)).sum(-1) * da
+    d_occ = np.broadcast_to(tau_s / p.c_oc * p.q_oc * o, shape)   # d without the heater part
+    d_per_s = np.broadcast_to(tau_s / p.c_oc * p.q_he, shape)     # d per unit heater duty
+    b_n, l_s, l_c = delta_map(o, p, n_sub=n, tau_s=tau_s, shape=shape)
     return IntervalMap(
-        phi=bc(phi), psi=bc(psi), g_u=bc(g_u), g_s=bc(g_d * d_per_s), c=bc(c),
-        d_phi=bc(d_phi), d_psi=bc(d_psi), d_g_u=bc(d_g_u), d_g_s=bc(d_g_d * d_per_s), d_c=bc(d_c),
-        b_n=bc(b_n), l_s=bc(geo_n * d_per_s), l_c=bc(geo_n * d_occ),
+        phi=phi, psi=psi, g_u=g_u, g_s=g_d * d_per_s, c=s_a * e_lin + g_d * d_occ,
+        d_phi=d_phi, d_psi=d_psi, d_g_u=d_g_u, d_g_s=d_g_d * d_per_s, d_c=d_s_a * e_lin + d_g_d * d_occ,
+        b_n=b_n, l_s=l_s, l_c=l_c,
     )
+
+
+def linear_recurrence(gain: np.ndarray, drive: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """x_{k+1} = gain_k x_k + drive_k for each row, x_0 given: (n, H), (n, H), (n,) -> (n, H+1).
+
+    Solved as one lower-bidiagonal system (LAPACK ``dgtsv``) for all rows at once. With a unit
+    diagonal and |gain| < 1 no pivoting occurs, so every value is computed by exactly the
+    arithmetic of the loop (drive_k + gain_k x_k), only without a Python loop over k. Falls back
+    to the loop if a gain is >= 1 in magnitude (pivoting would change the arithmetic).
+    """
+    g = np.asarray(gain, dtype=float)
+    r = np.asarray(drive, dtype=float)
+    n_rows, h = g.shape
+    out = np.empty((n_rows, h + 1))
+    if n_rows == 0:
+        return out
+    if h == 0 or not np.all(np.abs(g) < 1.0):
+        out[:, 0] = x0
+        for k in range(h):
+            out[:, k + 1] = g[:, k] * out[:, k] + r[:, k]
+        return out
+    sub = np.zeros((n_rows, h + 1))
+    sub[:, 1:] = -g
+    rhs = np.empty((n_rows, h + 1))
+    rhs[:, 0] = x0
+    rhs[:, 1:] = r
+    size = n_rows * (h + 1)
+    _, _, _, x, info = _dgtsv(sub.ravel()[1:], np.ones(size), np.zeros(size - 1), rhs.ravel())
+    if info != 0:  # pragma: no cover - a unit-diagonal bidiagonal system is never singular
+        raise RuntimeError(f"dgtsv failed (info {info})")
+    return x.reshape(n_rows, h + 1)
 
 
 def simulate(
     t0_c: np.ndarray, delta0_k: np.ndarray, room_flow_m3_s: np.ndarray, supply_temp_c: np.ndarray,
     heater_duty: np.ndarray, t_out_c: np.ndarray, occupied: np.ndarray, p: RoomModelParams, *,
-    n_sub: int, tau_s: float, single_region: bool = False,
+    n_sub: int, tau_s: float, single_region: bool = False, interval: IntervalMap | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Predicted grid-point states of a plan with the composed map.
 
@@ -154,21 +204,18 @@ def simulate(
     t0_c, delta0_k : initial room temperature [degC] and occupied-region offset [K], (n_rooms,)
     room_flow_m3_s, heater_duty, occupied : (n_rooms, H)
     supply_temp_c, t_out_c : (H,)
+    interval : the composed map at these flows, if already computed (``interval_map``)
 
     Returns
     -------
     T [degC] and Delta [K], each (n_rooms, H + 1), column 0 the initial state.
     """
-    mp = interval_map(room_flow_m3_s, t_out_c[None, :], occupied, p, n_sub=n_sub, tau_s=tau_s,
-                      single_region=single_region)
-    n_rooms, horizon = room_flow_m3_s.shape
-    t = np.empty((n_rooms, horizon + 1))
-    d = np.empty((n_rooms, horizon + 1))
-    t[:, 0] = t0_c
-    d[:, 0] = 0.0 if single_region else delta0_k
+    mp = interval if interval is not None else interval_map(
+        room_flow_m3_s, t_out_c[None, :], occupied, p, n_sub=n_sub, tau_s=tau_s, single_region=single_region)
+    s = np.asarray(heater_duty, dtype=float)
     u = np.asarray(supply_temp_c, dtype=float)
-    for k in range(horizon):
-        t[:, k + 1] = (mp.phi[:, k] * t[:, k] + mp.psi[:, k] * d[:, k] + mp.g_u[:, k] * u[k]
-                       + mp.g_s[:, k] * heater_duty[:, k] + mp.c[:, k])
-        d[:, k + 1] = mp.b_n[:, k] * d[:, k] + mp.l_s[:, k] * heater_duty[:, k] + mp.l_c[:, k]
+    d0 = np.zeros(len(t0_c)) if single_region else np.asarray(delta0_k, dtype=float)
+    d = linear_recurrence(mp.b_n, mp.l_s * s + mp.l_c, d0)
+    t = linear_recurrence(mp.phi, mp.psi * d[:, :-1] + mp.g_u * u[None, :] + mp.g_s * s + mp.c,
+                          np.asarray(t0_c, dtype=float))
     return t, d

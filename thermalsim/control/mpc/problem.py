@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from thermalsim.control.mpc.dynamics import RoomModelParams, interval_map, simulate
+from thermalsim.control.mpc.dynamics import IntervalMap, RoomModelParams, delta_map, linear_recurrence, simulate
 from thermalsim.physics.comfort import FAN_MAX_EFFECT_PMV, P1
 
 SCHEMA_VERSION = 1
@@ -177,25 +177,31 @@ class MpcProblem:
 
         Delta's map is flow-free (dynamics.py), so this part, Delta^occ_{k+1} = b^N Delta^occ_k + l_c,k
         with Delta^occ_0 = 0, does not depend on any decision. Zero for the single-region model."""
-        return self._delta_response(lambda mp, k: mp.l_c[:, k])
+        b_n, _, l_c = self._delta_map()
+        return self._delta_response(b_n, l_c, 0.0)
 
     def heater_offset_k(self, heater_duty: np.ndarray) -> np.ndarray:
         """(n_rooms, H+1) part of Delta caused by the planned SPOT heater duty of the horizon (linear in S;
         Delta^S_{k+1} = b^N Delta^S_k + l_s S_k, Delta^S_0 = 0). Used by the robust lower comfort bound."""
-        s = np.asarray(heater_duty, float)
-        return self._delta_response(lambda mp, k: mp.l_s[:, k] * s[:, k])
+        b_n, l_s, _ = self._delta_map()
+        return self._delta_response(b_n, l_s * np.asarray(heater_duty, float), 0.0)
 
-    def _delta_response(self, drive) -> np.ndarray:
-        """(n_rooms, H+1) flow-free Delta recurrence from 0: D_{k+1} = b^N D_k + drive(map, k)."""
-        n, h = self.n_rooms, self.horizon
-        out = np.zeros((n, h + 1))
+    def delta_free_k(self) -> np.ndarray:
+        """(n_rooms, H+1) Delta without any heater: from the measured Delta_0, with the predicted occupant
+        heat (Delta^0_{k+1} = b^N Delta^0_k + l_c,k). Delta = Delta^0 + heater_offset_k(S) for any plan.
+        Zero for the single-region model."""
+        b_n, _, l_c = self._delta_map()
+        return self._delta_response(b_n, l_c, np.asarray(self.delta0_k, float))
+
+    def _delta_map(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return delta_map(self.occ(), self.params(), n_sub=self.n_sub, tau_s=self.tau_s,
+                         shape=(self.n_rooms, self.horizon))
+
+    def _delta_response(self, b_n: np.ndarray, drive: np.ndarray, x0: np.ndarray | float) -> np.ndarray:
+        """(n_rooms, H+1) flow-free Delta recurrence D_{k+1} = b^N D_k + drive_k from D_0 = x0."""
         if self.single_region:
-            return out
-        mp = interval_map(np.zeros((n, h)), np.asarray(self.t_out_c, float)[None, :], self.occ(), self.params(),
-                          n_sub=self.n_sub, tau_s=self.tau_s)
-        for k in range(h):
-            out[:, k + 1] = mp.b_n[:, k] * out[:, k] + drive(mp, k)
-        return out
+            return np.zeros((self.n_rooms, self.horizon + 1))
+        return linear_recurrence(b_n, np.broadcast_to(drive, b_n.shape), np.broadcast_to(x0, (self.n_rooms,)))
 
     def comfort_bounds_at(self, e: int) -> tuple[np.ndarray, np.ndarray]:
         """(n_rooms, H) band on T_oc - w/P1 at grid point p = k + e (e in {0, 1}) of interval k.
@@ -323,67 +329,109 @@ def best_mixing(problem: MpcProblem, u: np.ndarray, t_ret: np.ndarray, t_out: np
     return np.clip(r, problem.recirc_min, problem.recirc_max), t_mx
 
 
-def evaluate(problem: MpcProblem, plan: Plan) -> Evaluation:
-    """Objective and constraint violations of ``plan`` on the true nonlinear model."""
+@dataclass(frozen=True)
+class StaticData:
+    """The decision-independent arrays of one problem, computed once per solve (``static_data``).
+
+    Shapes: (n_rooms, H) unless stated; comfort bounds on T_oc - w/P1 at grid point k + e of
+    interval k (+-inf where the interval is predicted unoccupied); ``delta_free_k`` (n_rooms, H+1)."""
+
+    occ: np.ndarray
+    t_out_c: np.ndarray              # (H,)
+    params: RoomModelParams
+    room_channel: np.ndarray         # (n_rooms,)
+    room_share: np.ndarray           # (n_rooms,)
+    flow_lo: np.ndarray              # (n_channels, H)
+    flow_hi: np.ndarray
+    heater_ub: np.ndarray
+    fan_ub: np.ndarray
+    comfort_lo: tuple[np.ndarray, np.ndarray]   # e = 0, 1
+    comfort_hi: np.ndarray
+    new_block: np.ndarray            # (H,)
+    zone_occupied: np.ndarray        # (n_zones, H)
+    delta_free_k: np.ndarray         # (n_rooms, H+1) Delta without heater (measured Delta_0 + occupant heat)
+    q_he_kw: np.ndarray              # (n_rooms,)
+
+
+def static_data(problem: MpcProblem) -> StaticData:
+    """Everything ``evaluate`` and the solvers need that no decision changes."""
+    c_lo, c_hi = problem.channel_bounds()
+    s_ub, w_ub = problem.spot_bounds()
+    (lo0, hi0), (lo1, _) = problem.comfort_bounds_at(0), problem.comfort_bounds_at(1)
+    return StaticData(
+        occ=problem.occ(), t_out_c=np.asarray(problem.t_out_c, dtype=float), params=problem.params(),
+        room_channel=problem.room_channel(), room_share=problem.room_share(), flow_lo=c_lo, flow_hi=c_hi,
+        heater_ub=s_ub, fan_ub=w_ub, comfort_lo=(lo0, lo1), comfort_hi=hi0, new_block=problem.new_block(),
+        zone_occupied=problem.zone_occupied(), delta_free_k=problem.delta_free_k(),
+        q_he_kw=np.asarray(problem.room_params["q_he"], dtype=float),
+    )
+
+
+def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = None,
+             interval: IntervalMap | None = None) -> Evaluation:
+    """Objective and constraint violations of ``plan`` on the true nonlinear model.
+
+    ``static`` (``static_data(problem)``) and ``interval`` (the composed map at the plan's room
+    flows) may be passed in when already computed; the result does not depend on it."""
+    sd = static if static is not None else static_data(problem)
     n, h = problem.n_rooms, problem.horizon
-    v_room = room_flows(problem, plan.flow_m3_s)
+    f = np.asarray(plan.flow_m3_s, dtype=float)
+    v_room = f[sd.room_channel] * sd.room_share[:, None]
     u = np.asarray(plan.supply_temp_c, dtype=float)
     s = np.asarray(plan.heater_duty, dtype=float)
-    occ = problem.occ()
-    t_out = np.asarray(problem.t_out_c, dtype=float)
-    t, d = simulate(np.asarray(problem.t0_c, float), np.asarray(problem.delta0_k, float), v_room, u, s, t_out, occ,
-                    problem.params(), n_sub=problem.n_sub, tau_s=problem.tau_s, single_region=problem.single_region)
+    t_out = sd.t_out_c
+    t, d = simulate(np.asarray(problem.t0_c, float), np.asarray(problem.delta0_k, float), v_room, u, s, t_out, sd.occ,
+                    sd.params, n_sub=problem.n_sub, tau_s=problem.tau_s, single_region=problem.single_region,
+                    interval=interval)
     t_ret = 0.5 * (t[:, :-1] + t[:, 1:]).mean(axis=0)
     if plan.recirc is None:
         r, t_mx = best_mixing(problem, u, t_ret, t_out)
     else:
         r = np.asarray(plan.recirc, dtype=float)
         t_mx = r * t_ret + (1.0 - r) * t_out
-    total = np.asarray(plan.flow_m3_s).sum(axis=0)
-    q_he = np.asarray(problem.room_params["q_he"], dtype=float)
-    power = coil_power_kw(problem, total, u, t_mx) + problem.k_fan_kw_s2_m6 * total ** 2 + (q_he[:, None] * s).sum(0)
+    total = f.sum(axis=0)
+    power = coil_power_kw(problem, total, u, t_mx) + problem.k_fan_kw_s2_m6 * total ** 2 + (sd.q_he_kw[:, None] * s).sum(0)
     energy = float(power.sum() * problem.dt_h)
     t_oc = t + d
-    bounds = [problem.comfort_bounds_at(0), problem.comfort_bounds_at(1)]
-    hi = bounds[0][1]
-    _, w_ub = problem.spot_bounds()
+    hi = sd.comfort_hi
+    w_ub = sd.fan_ub
     if plan.fan_effect_pmv is None:
         need = np.maximum(t_oc[:, :-1], t_oc[:, 1:]) - hi          # K above the upper bound
         w = np.clip(P1 * np.where(np.isfinite(need), need, 0.0), 0.0, w_ub)
     else:
         w = np.asarray(plan.fan_effect_pmv, dtype=float)
-    comfort = []
-    ds = problem.heater_offset_k(s) if problem.occupant_heat_comfort == "robust" else np.zeros((n, h + 1))
-    for e in (0, 1):
-        y = t_oc[:, e:h + e] - w / P1
-        lo = bounds[e][0]
-        comfort.append(np.maximum(lo - (y - ds[:, e:h + e]), 0.0))
-        comfort.append(np.maximum(y - hi, 0.0))
-    cs = np.nan_to_num(np.array(comfort), nan=0.0, posinf=0.0)
+    robust = problem.occupant_heat_comfort == "robust"
+    ds = problem.heater_offset_k(s) if (robust and np.any(s != 0.0)) else None
+    cs_sum, cs_max = 0.0, 0.0
+    with np.errstate(invalid="ignore"):
+        for e in (0, 1):
+            y = t_oc[:, e:h + e] - w / P1
+            y_lo = y if ds is None else y - ds[:, e:h + e]
+            low = np.maximum(sd.comfort_lo[e] - y_lo, 0.0)
+            high = np.maximum(y - hi, 0.0)
+            for viol in (low, high):
+                viol = np.nan_to_num(viol, nan=0.0, posinf=0.0)
+                cs_sum += float(viol.sum())
+                cs_max = max(cs_max, float(viol.max()) if viol.size else 0.0)
     lim = np.maximum.reduce([problem.room_temp_min_c - t[:, 1:], t[:, 1:] - problem.room_temp_max_c,
                              problem.room_temp_min_c - t_oc[:, 1:], t_oc[:, 1:] - problem.room_temp_max_c,
                              np.zeros((n, h))])
     # bounds of the controls
-    c_lo, c_hi = problem.channel_bounds()
-    f = np.asarray(plan.flow_m3_s, dtype=float)
-    bv = [np.max(c_lo - f), np.max(f - c_hi), np.max(problem.supply_temp_min_c - u), np.max(u - problem.supply_temp_max_c),
-          np.max(problem.recirc_min - r), np.max(r - problem.recirc_max)]
-    s_ub, _ = problem.spot_bounds()
-    bv += [np.max(-s), np.max(s - s_ub), np.max(-w), np.max(w - w_ub)]
-    nb = problem.new_block()
-    hold = np.abs(np.diff(u))[~nb[1:]]
+    bv = [np.max(sd.flow_lo - f), np.max(f - sd.flow_hi), np.max(problem.supply_temp_min_c - u),
+          np.max(u - problem.supply_temp_max_c), np.max(problem.recirc_min - r), np.max(r - problem.recirc_max)]
+    bv += [np.max(-s), np.max(s - sd.heater_ub), np.max(-w), np.max(w - w_ub)]
+    hold = np.abs(np.diff(u))[~sd.new_block[1:]]
     bv.append(float(hold.max()) if hold.size else 0.0)
     if problem.u_hold_c is not None:
         bv.append(abs(u[0] - problem.u_hold_c))
-    zocc = problem.zone_occupied()
     for z, chans in enumerate(problem.zone_channels):
         if len(chans) > 1:
             zf = f[chans].sum(0)
-            bv.append(np.max(problem.zone_min_flow_occupied_m3_s[z] * zocc[z] - zf))
+            bv.append(np.max(problem.zone_min_flow_occupied_m3_s[z] * sd.zone_occupied[z] - zf))
             bv.append(np.max(zf - problem.zone_max_flow_m3_s[z]))
-    penalty = problem.penalty_comfort_kwh_per_k * float(cs.sum()) + problem.penalty_limits_kwh_per_k * float(lim.sum())
+    penalty = problem.penalty_comfort_kwh_per_k * cs_sum + problem.penalty_limits_kwh_per_k * float(lim.sum())
     return Evaluation(
-        objective=energy + penalty, energy_kwh=energy, comfort_slack_sum_k=float(cs.sum()),
-        comfort_slack_max_k=float(cs.max()) if cs.size else 0.0, limit_slack_max_k=float(lim.max()),
+        objective=energy + penalty, energy_kwh=energy, comfort_slack_sum_k=cs_sum,
+        comfort_slack_max_k=cs_max, limit_slack_max_k=float(lim.max()),
         bound_violation=max(0.0, float(max(bv))), t_c=t, delta_k=d, recirc=r, fan_effect_pmv=w, power_kw=power,
     )

@@ -1,47 +1,35 @@
-"""Sequential convex programming (SCP) for the MPC problem: Pyomo model, solved by HiGHS.
+"""Sequential convex programming (SCP) for the MPC problem: one LP per step, solved by HiGHS.
 
-The problem (``problem.py``) is bilinear only through the flows: for FIXED flows the composed
-dynamics are affine in (T, Delta, u, S), and the power is linear once the recirculation choice
-is written with the mixed-air temperature m = T_mx as a variable (exact reformulation below).
-The scheme therefore linearises in the flow V only:
+The scheme is the one of docs/mpc.md §3 (trust region on the flows, acceptance on the TRUE model,
+second-order correction, re-seating u where there is no flow, an exact fixed-flow "polish" LP
+at the start and at the end). This module is its fast implementation:
 
-* dynamics  T_{k+1} = phi(V) T_k + psi(V) Delta_k + g_u(V) u_k + g_s(V) S_k + c(V)
-  -> first-order Taylor expansion in V around the iterate (coefficients and derivatives from
-  ``dynamics.interval_map``);
-* coil power  q_h >= rho sigma V (u - m)/eta_h,  q_c >= rho sigma V (m - u)/eta_c,  q >= 0
-  (exact for T_cu = min(u, T_mx): the optimum takes the larger of 0 and the product) with the
-  product V (u - m) linearised around the iterate;
-* mixed air  m in segment[T_ex + r_min (T_ret - T_ex), T_ex + r_max (T_ret - T_ex)]: with the
-  sign sigma of (T_ret - T_ex) taken from the iterate this is two linear inequalities (exact on
-  that side; a restriction, never a relaxation, if the sign would flip);
-* fan power k_f V^2 (convex) as the maximum of tangents at fixed flows plus one tangent at the
-  iterate - exact at the iterate; an LP instead of a QP because HiGHS's QP solver took ~0.2 s per
-  subproblem here against ~5 ms for a warm-started dual simplex LP;
-* comfort and room limits get L1-penalised slacks, so every subproblem is feasible.
+* the LP is assembled directly (``lp.py``) in a pattern fixed per problem structure and handed to
+  HiGHS in one ``passModel``; the Pyomo model of ``pyomo_model.py`` declares the same LP and can
+  be selected instead (``ScpOptions.assembly = "pyomo"``; a test proves both give the same LP);
+* the first LP of a decision starts from a basis read off the warm start's primal point (the
+  previous plan shifted: the basis "shifted with the plan"), every later LP from the basis of the
+  LP before it;
+* no LP whose answer is already known is solved: after a fixed-flow LP, the reduced costs of the
+  flows bound the decrease any trust-region LP at that point could predict (LP duality, below);
+  if that bound is below the stopping tolerance the scheme stops without the LP that would only
+  have confirmed it. A final polish at flows that were just polished is skipped too;
+* the true-model evaluation and linearisation are vectorised (``dynamics.py``, ``problem.py``),
+  and the composed map of an iterate is computed once and reused for its linearisation.
 
-Each subproblem is an LP with a box trust region on V, u and m. A step is accepted only if
-it lowers the merit function evaluated on the TRUE model (``problem.evaluate``: composed 30-s
-dynamics, exact power with the best r, exact penalties); the radius shrinks on rejection or poor
-agreement and grows on very good agreement. After convergence a final "polish" LP fixes V at the
-accepted iterate and re-optimises everything else without a trust region; with V fixed the model
-is exact, so its states equal the simulation of its controls and its constraint violations are
-those of the nonlinear model (to round-off).
+Every limit that can change a result counts something: SCP iterations, LPs, simplex iterations
+per LP. The wall-clock ``time_budget_s`` is only a safety net: if it fires, the result says so
+(status "wallclock-guard") and the controller records it in the command's status.
 
-Two globalisation devices (docs/mpc.md §3): a second-order correction (a step that fails the
-ratio test is re-judged after re-solving the exact fixed-flow LP at its flows, which removes the
-small true comfort violations of the LP's linearised states), and re-seating u of hour blocks
-without flow (u is arbitrary there, and a bad value makes V = 0 a saddle of the bilinear model).
-
-The Pyomo model is built ONCE per (structure, horizon) with mutable Params for every coefficient
-that changes (linearisation, forecasts, initial state, bands, trust region) and attached to the
-persistent HiGHS interface ``pyomo.contrib.solver.solvers.highs.Highs``. Two update paths:
-
-``update="pyomo"``   set the Params and let the persistent interface push them
-                     (``update_parameters``; one Python call per coefficient inside Pyomo);
-``update="direct"``  (default) write the same numbers straight into the persistent HiGHS
-                     instance with pre-computed row/column indices (bulk bound updates, one
-                     ``changeCoeff`` per matrix entry) - identical model, about 10x less overhead.
-Both are tested to give the same solution.
+The stopping certificate. Let f(V) be the optimal value of the LP linearised at the iterate with
+the flows fixed to V (every other variable free within its bounds). f is convex, and for any
+optimal dual y of the fixed-flow LP at V̄ the reduced costs d = -A_V' y of the flow columns give
+f(V) >= f(V̄) + d (V - V̄) (Lagrangian bound). The trust-region LP minimises f over the box
+|V - V̄| <= rho (with further restrictions on u and m), so its predicted decrease
+merit - LP value is at most (merit - f(V̄)) + sum_i max(d_i (V̄_i - lo_i), d_i (V̄_i - hi_i), 0).
+The flow columns' coefficients depend on the linearisation point (u re-seated where V = 0), so d
+is computed with the columns of the iterate the trust-region LP would be built at; the rest of
+the fixed-flow LP is the same there as long as the mixing-row signs agree, which is checked.
 """
 from __future__ import annotations
 
@@ -50,647 +38,400 @@ from dataclasses import dataclass, field
 
 import highspy
 import numpy as np
-import pyomo.environ as pyo
-from pyomo.contrib.solver.solvers.highs import Highs
 
-from thermalsim.control.mpc.dynamics import interval_map, simulate
-from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, best_mixing, evaluate, room_flows
-from thermalsim.physics.comfort import P1
+from thermalsim.control.mpc.dynamics import IntervalMap, interval_map, simulate
+from thermalsim.control.mpc.lp import FAN_TANGENTS_M3_S, HighsLpArrays, LpLayout, LpNumbers
+from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, StaticData, best_mixing, evaluate, static_data
 
-#: Fixed tangent points of the fan-power outer approximation [m^3/s]; one more moves with the iterate.
-FAN_TANGENTS_M3_S: tuple[float, ...] = (0.25, 0.5, 1.0, 2.0, 3.0)
-BIG = 1.0e4   # inactive-row bound [K]; HiGHS treats |x| >= 1e20 as infinite, 1e4 keeps the row harmless
+GUARD_STATUS = "wallclock-guard"
 
 
 @dataclass(frozen=True)
 class ScpOptions:
-    """Tuning of the SCP scheme (documented in docs/mpc.md)."""
+    """Tuning and limits of the SCP scheme (docs/mpc.md §3). Every limit counts; none is a clock
+    except ``time_budget_s``, the safety net."""
 
-    max_iter: int = 40
+    max_iter: int = 40                 # SCP iterations (trust-region LPs) per solve
+    max_lps: int = 100                 # LPs per solve, all kinds
+    lp_iteration_limit: int = 20000    # simplex iterations per LP (HiGHS simplex_iteration_limit)
     radius_init: float = 0.25          # trust radius on V [m^3/s]; u and m get radius * u_scale
     radius_min: float = 1e-4
     radius_max: float = 4.0
     u_scale_k_per_m3_s: float = 20.0   # K of u / m per m^3/s of trust radius
-    u_radius_floor_k: float = 0.0      # smallest trust radius on u and m [K]
     accept_ratio: float = 0.1
     good_ratio: float = 0.75
     tol_rel: float = 1e-5              # stop when the predicted decrease < tol_rel * |merit| + tol_abs
     tol_abs: float = 1e-7
-    time_budget_s: float = 20.0
-    update: str = "direct"             # "direct" | "pyomo"
-    polish: bool = True
-    polish_every: bool = False         # exact fixed-flow LP after every accepted step
-    polish_first: bool = True          # exact fixed-flow LP at the start point (optimal u, S for its flows)
-    soc_below_ratio: float = 0.75      # SOC when the ratio is below this (0 = never)
-    soc: bool = True                   # second-order correction: a step that fails the ratio test is
-                                       # re-tried with its flows fixed and (u, m, S, w) re-optimised exactly
+    time_budget_s: float = 60.0        # wall-clock SAFETY NET per solve [s]; firing is reported
+    polish: bool = True                # exact fixed-flow LP at the end
+    polish_first: bool = True          # exact fixed-flow LP at the start point
+    soc_below_ratio: float = 0.75      # second-order correction when the ratio is below this
+    soc: bool = True
+    certificate: bool = True           # skip LPs whose answer the reduced costs already give
+    assembly: str = "numpy"            # "numpy" (lp.py) | "pyomo" (pyomo_model.py, the declared model)
+    warm_basis: bool = True            # first LP from the basis of the warm start's primal point
+    fan_tangent_rows: bool = False     # fan power as rows of tangents (previous model) instead of its linearisation
 
 
 @dataclass
 class ScpResult:
     plan: Plan
     evaluation: Evaluation
-    status: str                        # "ok" | "max-iter" | "time-budget" | "solver-error: ..."
-    iterations: int
-    qp_solves: int
+    status: str                        # "ok" | "max-iter" | "lp-limit" | "wallclock-guard" | "solver-error: ..."
+    iterations: int                    # trust-region steps taken
+    lp_solves: int
+    simplex_iterations: int
     wall_s: float
+    cpu_s: float
     highs_s: float
+    lps_skipped: int = 0               # LPs not solved because their answer was known
     history: list[float] = field(default_factory=list)
+    #: the basis of the last LP of each kind ("polish", "tr") as status codes of (columns, rows),
+    #: the warm start of the next decision's first LP of that kind (``solve(..., previous_lp=...)``)
+    lp_points: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    @property
+    def qp_solves(self) -> int:        # name of the previous solver's field (benchmarks compare both)
+        return self.lp_solves
 
 
-class ScpMpcSolver:
-    """Builds the Pyomo model once for a problem *structure* and solves instances of it.
+@dataclass
+class Iterate:
+    """A plan with its true-model states, mixing and the composed map at its flows."""
 
-    Structure = (n_rooms, horizon, channels, zones); everything else is a mutable parameter,
-    so one solver serves every decision of a run.
-    """
+    v: np.ndarray                      # (nc, H) channel flows
+    u: np.ndarray                      # (H,)
+    s: np.ndarray                      # (n, H) heater duty
+    t: np.ndarray                      # (n, H+1)
+    d: np.ndarray                      # (n, H+1) Delta
+    mx: np.ndarray                     # (H,) best mixed-air temperature for u
+    ev: Evaluation
+    interval: IntervalMap
+
+    @property
+    def merit(self) -> float:
+        return self.ev.objective
+
+
+@dataclass
+class LpSolution:
+    ok: bool
+    status: str
+    objective: float
+    col: np.ndarray
+    row_value: np.ndarray
+    row_dual: np.ndarray
+    simplex_iterations: int
+    seconds: float
+    numbers: LpNumbers
+
+
+class ScpSolver:
+    """Builds the LP layout once for a problem structure and solves instances of it.
+
+    Structure = rooms, horizon, channels, zones, SPOT devices, comfort mode; every number is
+    per decision, so one solver serves every decision of a run."""
 
     def __init__(self, structure: MpcProblem, options: ScpOptions | None = None):
         self.opt = options or ScpOptions()
-        if self.opt.update not in ("direct", "pyomo"):
-            raise ValueError(f"ScpOptions.update must be 'direct' or 'pyomo', got {self.opt.update!r}")
-        self.n = structure.n_rooms
-        self.h = structure.horizon
-        self.channel_rooms = [list(c) for c in structure.channel_rooms]
-        self.zone_channels = [list(z) for z in structure.zone_channels]
-        self.room_channel = structure.room_channel()
-        self.share = structure.room_share()
-        self.debug = False
+        if self.opt.assembly not in ("numpy", "pyomo"):
+            raise ValueError(f"ScpOptions.assembly must be 'numpy' or 'pyomo', got {self.opt.assembly!r}")
         t0 = time.perf_counter()
-        self._build()
+        self.layout = LpLayout.for_problem(structure, fan_tangent_rows=self.opt.fan_tangent_rows)
+        self._pyomo = None
+        if self.opt.assembly == "pyomo":
+            from thermalsim.control.mpc.pyomo_model import PyomoLp
+            self._pyomo = PyomoLp(structure, self.layout)
+        self.highs = highspy.Highs()
+        self.highs.setOptionValue("output_flag", False)
+        self.highs.setOptionValue("presolve", "off")
+        # Devex pricing: the dual steepest-edge weights would be recomputed from scratch for every
+        # new LP (every LP here is a new matrix); Devex starts cheaply.
+        self.highs.setOptionValue("simplex_dual_edge_weight_strategy", 1)
+        self.highs.setOptionValue("simplex_iteration_limit", int(self.opt.lp_iteration_limit))
+        # no scaling: the LP is well scaled by construction (K, m^3/s, kWh), and HiGHS would otherwise
+        # rescale every new matrix (~30 % of a warm re-solve here)
+        self.highs.setOptionValue("simplex_scale_strategy", 0)
+        self._status_lut = [highspy.HighsBasisStatus(i) for i in range(5)]
+        self._continuous = np.zeros(self.layout.n_cols, dtype=np.int32)   # integrality: all continuous
         self.build_s = time.perf_counter() - t0
+        self.trace: list | None = None
 
     def matches(self, problem: MpcProblem) -> bool:
-        return (problem.n_rooms == self.n and problem.horizon == self.h
-                and [list(c) for c in problem.channel_rooms] == self.channel_rooms
-                and [list(z) for z in problem.zone_channels] == self.zone_channels)
+        return self.layout.matches(problem)
 
-    # ------------------------------------------------------------------ model construction
-    def _build(self) -> None:
-        n, h = self.n, self.h
-        nc = len(self.channel_rooms)
-        m = pyo.ConcreteModel(name="thermalsim-mpc-scp")
-        J, K, P, C = range(n), range(h), range(h + 1), range(nc)
-        m.J, m.K, m.P, m.C = pyo.Set(initialize=J), pyo.Set(initialize=K), pyo.Set(initialize=P), pyo.Set(initialize=C)
-        mut = dict(mutable=True, initialize=0.0)
-        # --- parameters (all mutable) ---
-        for name in ("phi", "psi", "gu", "gs", "gv", "c0", "bn", "ls", "lc", "slb", "sub", "wub"):
-            setattr(m, name, pyo.Param(m.J, m.K, **mut))
-        m.E = pyo.Set(initialize=(0, 1))            # grid point p = k + e of interval k
-        m.clo = pyo.Param(m.J, m.K, m.E, **mut)
-        m.chi = pyo.Param(m.J, m.K, m.E, **mut)
-        m.T0 = pyo.Param(m.J, **mut)
-        m.D0 = pyo.Param(m.J, **mut)
-        for name in ("vlb", "vub"):
-            setattr(m, name, pyo.Param(m.C, m.K, **mut))
-        for name in ("ulb", "uub", "mlb", "mub", "hlo", "hhi", "sig", "tex", "vbar", "dum", "rmin", "rmax",
-                     "gh", "gc", "kf", "dt"):
-            setattr(m, name, pyo.Param(m.K, **mut))
-        m.qhe = pyo.Param(m.J, **mut)
-        m.tmin = pyo.Param(**mut)
-        m.tmax = pyo.Param(**mut)
-        m.Mc = pyo.Param(**mut)
-        m.Ml = pyo.Param(**mut)
-        m.NT = pyo.Set(initialize=range(len(FAN_TANGENTS_M3_S) + 1))
-        m.vtan = pyo.Param(m.K, m.NT, **mut)
-        m.zlo = pyo.Param(range(len(self.zone_channels)), m.K, **mut)
-        m.zhi = pyo.Param(range(len(self.zone_channels)), m.K, **mut)
-        # --- variables ---
-        m.T = pyo.Var(m.J, m.P)
-        m.D = pyo.Var(m.J, m.P)
-        m.DS = pyo.Var(m.J, m.P)        # heater part of D (robust lower comfort bound; 0 when nominal)
-        m.lsr = pyo.Param(m.J, m.K, **mut)
-        m.V = pyo.Var(m.C, m.K, bounds=lambda mm, c, k: (mm.vlb[c, k], mm.vub[c, k]))
-        m.u = pyo.Var(m.K, bounds=lambda mm, k: (mm.ulb[k], mm.uub[k]))
-        m.mx = pyo.Var(m.K, bounds=lambda mm, k: (mm.mlb[k], mm.mub[k]))
-        m.qh = pyo.Var(m.K, bounds=(0.0, None))
-        m.qc = pyo.Var(m.K, bounds=(0.0, None))
-        m.pf = pyo.Var(m.K, bounds=(0.0, None))
-        m.S = pyo.Var(m.J, m.K, bounds=lambda mm, j, k: (mm.slb[j, k], mm.sub[j, k]))
-        m.w = pyo.Var(m.J, m.K, bounds=lambda mm, j, k: (0.0, mm.wub[j, k]))
-        m.scl = pyo.Var(m.J, m.K, m.E, bounds=(0.0, None))
-        m.sch = pyo.Var(m.J, m.K, m.E, bounds=(0.0, None))
-        m.sl = pyo.Var(m.J, range(1, h + 1), bounds=(0.0, None))
-        rc = self.room_channel
-        # --- constraints ---
-        m.dynT = pyo.Constraint(m.J, m.K, rule=lambda mm, j, k: (
-            mm.T[j, k + 1] - mm.phi[j, k] * mm.T[j, k] - mm.psi[j, k] * mm.D[j, k] - mm.gu[j, k] * mm.u[k]
-            - mm.gs[j, k] * mm.S[j, k] - mm.gv[j, k] * mm.V[int(rc[j]), k] == mm.c0[j, k]))
-        m.dynD = pyo.Constraint(m.J, m.K, rule=lambda mm, j, k: (
-            mm.D[j, k + 1] - mm.bn[j, k] * mm.D[j, k] - mm.ls[j, k] * mm.S[j, k] == mm.lc[j, k]))
-        m.initT = pyo.Constraint(m.J, rule=lambda mm, j: mm.T[j, 0] == mm.T0[j])
-        m.initD = pyo.Constraint(m.J, rule=lambda mm, j: mm.D[j, 0] == mm.D0[j])
-        m.dynDS = pyo.Constraint(m.J, m.K, rule=lambda mm, j, k: (
-            mm.DS[j, k + 1] - mm.bn[j, k] * mm.DS[j, k] - mm.lsr[j, k] * mm.S[j, k] == 0.0))
-        m.initDS = pyo.Constraint(m.J, rule=lambda mm, j: mm.DS[j, 0] == 0.0)
-        m.hold = pyo.Constraint(range(1, h), rule=lambda mm, k: pyo.inequality(mm.hlo[k], mm.u[k] - mm.u[k - 1], mm.hhi[k]))
-        vtot = {k: sum(m.V[c, k] for c in C) for k in K}
-        tret = {k: sum(m.T[j, k] + m.T[j, k + 1] for j in J) * (0.5 / n) for k in K}
-        m.mixA = pyo.Constraint(m.K, rule=lambda mm, k: mm.sig[k] * (
-            mm.mx[k] - mm.rmin[k] * tret[k] - (1.0 - mm.rmin[k]) * mm.tex[k]) >= 0.0)
-        m.mixB = pyo.Constraint(m.K, rule=lambda mm, k: mm.sig[k] * (
-            mm.rmax[k] * tret[k] + (1.0 - mm.rmax[k]) * mm.tex[k] - mm.mx[k]) >= 0.0)
-        m.heat = pyo.Constraint(m.K, rule=lambda mm, k: mm.qh[k] - mm.gh[k] * (
-            mm.vbar[k] * mm.u[k] - mm.vbar[k] * mm.mx[k] + mm.dum[k] * vtot[k]) >= -mm.gh[k] * mm.vbar[k] * mm.dum[k])
-        m.cool = pyo.Constraint(m.K, rule=lambda mm, k: mm.qc[k] - mm.gc[k] * (
-            mm.vbar[k] * mm.mx[k] - mm.vbar[k] * mm.u[k] - mm.dum[k] * vtot[k]) >= mm.gc[k] * mm.vbar[k] * mm.dum[k])
-        # fan power k_f V^2 as the max of tangents (fixed points + one at the iterate): exact at the iterate
-        m.fan = pyo.Constraint(m.K, m.NT, rule=lambda mm, k, i: (
-            mm.pf[k] - 2.0 * mm.kf[k] * mm.vtan[k, i] * vtot[k] >= -mm.kf[k] * mm.vtan[k, i] * mm.vtan[k, i]))
-        m.comfLo = pyo.Constraint(m.J, m.K, m.E, rule=lambda mm, j, k, e: (
-            mm.T[j, k + e] + mm.D[j, k + e] - mm.DS[j, k + e] - mm.w[j, k] / P1 + mm.scl[j, k, e] >= mm.clo[j, k, e]))
-        m.comfHi = pyo.Constraint(m.J, m.K, m.E, rule=lambda mm, j, k, e: (
-            mm.T[j, k + e] + mm.D[j, k + e] - mm.w[j, k] / P1 - mm.sch[j, k, e] <= mm.chi[j, k, e]))
-        m.limTlo = pyo.Constraint(m.J, range(1, h + 1), rule=lambda mm, j, p: mm.T[j, p] + mm.sl[j, p] >= mm.tmin)
-        m.limThi = pyo.Constraint(m.J, range(1, h + 1), rule=lambda mm, j, p: mm.T[j, p] - mm.sl[j, p] <= mm.tmax)
-        m.limOlo = pyo.Constraint(m.J, range(1, h + 1), rule=lambda mm, j, p: mm.T[j, p] + mm.D[j, p] + mm.sl[j, p] >= mm.tmin)
-        m.limOhi = pyo.Constraint(m.J, range(1, h + 1), rule=lambda mm, j, p: mm.T[j, p] + mm.D[j, p] - mm.sl[j, p] <= mm.tmax)
-        multi = [z for z, ch in enumerate(self.zone_channels) if len(ch) > 1]
-        m.zone = pyo.Constraint(multi, m.K, rule=lambda mm, z, k: pyo.inequality(
-            mm.zlo[z, k], sum(mm.V[c, k] for c in self.zone_channels[z]), mm.zhi[z, k]))
-        # expanded products: the persistent HiGHS interface rejects param * (sum with a quadratic)
-        m.obj = pyo.Objective(expr=sum(
-            m.dt[k] * m.qh[k] + m.dt[k] * m.qc[k] + m.dt[k] * m.pf[k]
-            + sum((m.dt[k] * m.qhe[j]) * m.S[j, k] for j in J) for k in K) + m.Mc * sum(m.scl[j, k, e] + m.sch[j, k, e] for j in J for k in K for e in (0, 1))
-            + m.Ml * sum(m.sl[j, p] for j in J for p in range(1, h + 1)), sense=pyo.minimize)
-        self.model = m
-        self.solver = Highs()
-        self.solver.config.load_solutions = False
-        self.solver.config.solver_options = {"output_flag": False}
-        # a first set of finite parameter values so that the instance can be attached
-        self._set_pyomo_defaults()
-        self.solver.set_instance(m)
-        self.highs = self.solver._solver_model          # the persistent highspy.Highs instance
-        self.highs.setOptionValue("output_flag", False)
-        # Devex pricing: after the coefficient updates of an SCP step the dual steepest-edge
-        # weights would be recomputed from scratch (~50 ms here); Devex re-solves in ~5 ms.
-        self.highs.setOptionValue("simplex_dual_edge_weight_strategy", 1)
-        self._index_maps()
-
-    def _set_pyomo_defaults(self) -> None:
-        m = self.model
-        for k in m.K:
-            m.ulb[k], m.uub[k], m.mlb[k], m.mub[k] = 12.0, 35.0, -50.0, 50.0
-            m.hlo[k], m.hhi[k], m.sig[k], m.rmax[k] = -BIG, BIG, 1.0, 0.8
-            m.gh[k] = m.gc[k] = 1.0
-        for c in m.C:
-            for k in m.K:
-                m.vub[c, k] = 1.0
-        for z in range(len(self.zone_channels)):
-            for k in m.K:
-                m.zhi[z, k] = BIG
-                m.zlo[z, k] = -BIG
-        for j in m.J:
-            for k in m.K:
-                m.phi[j, k] = 0.5
-                for e in (0, 1):
-                    m.chi[j, k, e], m.clo[j, k, e] = BIG, -BIG
-
-    def _index_maps(self) -> None:
-        """Column/row indices of the persistent HiGHS model for the direct update path."""
-        vmap = self.solver._pyomo_var_to_solver_var_map
-        cmap = self.solver._pyomo_con_to_solver_con_map
-        m = self.model
-        n, h = self.n, self.h
-        col = lambda var, idx: np.array([vmap[id(var[i])] for i in idx], dtype=np.int32)  # noqa: E731
-        row = lambda con, idx: np.array([cmap[con[i]] for i in idx], dtype=np.int32)     # noqa: E731
-        jk = [(j, k) for j in range(n) for k in range(h)]
-        self.ix = {
-            "T_k": col(m.T, jk), "T_k1": col(m.T, [(j, k + 1) for j, k in jk]),
-            "D_k": col(m.D, jk), "D_k1": col(m.D, [(j, k + 1) for j, k in jk]),
-            "S": col(m.S, jk), "w": col(m.w, jk),
-            "V": col(m.V, [(c, k) for c in range(len(self.channel_rooms)) for k in range(h)]),
-            "V_room": col(m.V, [(int(self.room_channel[j]), k) for j, k in jk]),
-            "u": col(m.u, range(h)), "u_room": col(m.u, [k for _, k in jk]),
-            "mx": col(m.mx, range(h)), "qh": col(m.qh, range(h)), "qc": col(m.qc, range(h)),
-            "T_all": col(m.T, [(j, p) for j in range(n) for p in range(h + 1)]),
-            "D_all": col(m.D, [(j, p) for j in range(n) for p in range(h + 1)]),
-            "dynT": row(m.dynT, jk), "dynD": row(m.dynD, jk), "dynDS": row(m.dynDS, jk),
-            "DS_k": col(m.DS, jk),
-            "initT": row(m.initT, range(n)), "initD": row(m.initD, range(n)),
-            "hold": row(m.hold, range(1, h)), "mixA": row(m.mixA, range(h)), "mixB": row(m.mixB, range(h)),
-            "heat": row(m.heat, range(h)), "cool": row(m.cool, range(h)),
-            "comfLo0": row(m.comfLo, [(j, k, 0) for j, k in jk]), "comfLo1": row(m.comfLo, [(j, k, 1) for j, k in jk]),
-            "comfHi0": row(m.comfHi, [(j, k, 0) for j, k in jk]), "comfHi1": row(m.comfHi, [(j, k, 1) for j, k in jk]),
-            "limTlo": row(m.limTlo, [(j, p) for j in range(n) for p in range(1, h + 1)]),
-            "limThi": row(m.limThi, [(j, p) for j in range(n) for p in range(1, h + 1)]),
-            "limOlo": row(m.limOlo, [(j, p) for j in range(n) for p in range(1, h + 1)]),
-            "limOhi": row(m.limOhi, [(j, p) for j in range(n) for p in range(1, h + 1)]),
-            "fan": row(m.fan, [(k, i) for k in range(h) for i in range(len(FAN_TANGENTS_M3_S) + 1)]),
-            "zone": row(m.zone, [(z, k) for z, ch in enumerate(self.zone_channels) if len(ch) > 1 for k in range(h)]),
-        }
-        self.ix["T_room"] = [self.ix["T_all"].reshape(n, h + 1)[:, k] for k in range(h)]
-        self.ix["T_room1"] = [self.ix["T_all"].reshape(n, h + 1)[:, k + 1] for k in range(h)]
-        self.ix["V_chan"] = self.ix["V"].reshape(len(self.channel_rooms), h)
-        self.n_cols = self.highs.getNumCol()
-        self.n_rows = self.highs.getNumRow()
-
-    # ------------------------------------------------------------------ parameter updates
-    def _numbers(self, pb: MpcProblem, it: dict[str, np.ndarray], radius: float | None) -> dict[str, np.ndarray]:
-        """All parameter values of the subproblem linearised at iterate ``it`` (numpy)."""
-        n, h = self.n, self.h
-        occ = pb.occ()
-        t_out = np.asarray(pb.t_out_c, dtype=float)
-        vbar_c = it["V"]
-        v_room = room_flows(pb, vbar_c)
-        mp = interval_map(v_room, t_out[None, :], occ, pb.params(), n_sub=pb.n_sub, tau_s=pb.tau_s,
+    # ------------------------------------------------------------------ iterates
+    def _iterate(self, pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
+                 reseat_u: bool = True) -> Iterate:
+        v = np.asarray(v, float)
+        v_room = v[sd.room_channel] * sd.room_share[:, None]
+        mp = interval_map(v_room, sd.t_out_c[None, :], sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
                           single_region=pb.single_region)
-        tb, db, ub, sb = it["T"][:, :-1], it["D"][:, :-1], it["u"], it["S"]
-        d_dv = mp.d_phi * tb + mp.d_psi * db + mp.d_g_u * ub[None, :] + mp.d_g_s * sb + mp.d_c   # dT_{k+1}/dv_room
-        gv = d_dv * self.share[:, None]                                                         # per channel flow
-        c0 = mp.c - gv * vbar_c[self.room_channel]
-        tret = 0.5 * (it["T"][:, :-1] + it["T"][:, 1:]).mean(axis=0)
-        sig = np.where(tret - t_out >= 0.0, 1.0, -1.0)
-        vtot = vbar_c.sum(axis=0)
-        dum = ub - it["mx"]
-        c_lo, c_hi = pb.channel_bounds()
+        u = np.asarray(u, float)
+        s = np.asarray(s, float)
+        if reseat_u:
+            u = free_u_where_no_flow(pb, sd, v, u, s, mp)
+        ev = evaluate(pb, Plan(v, u, s), static=sd, interval=mp)
+        t_ret = 0.5 * (ev.t_c[:, :-1] + ev.t_c[:, 1:]).mean(axis=0)
+        _, t_mx = best_mixing(pb, u, t_ret, sd.t_out_c)
+        return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=t_mx, ev=ev, interval=mp)
+
+    def _start(self, pb: MpcProblem, sd: StaticData, warm: Plan | None) -> Iterate:
+        if warm is None:
+            v = np.clip(np.full_like(sd.flow_lo, 0.05), sd.flow_lo, sd.flow_hi)
+            u = np.full(pb.horizon, 22.0 if pb.u_hold_c is None else pb.u_hold_c)
+            return self._iterate(pb, sd, v, u, np.zeros((pb.n_rooms, pb.horizon)))
+        v = np.clip(np.asarray(warm.flow_m3_s, float), sd.flow_lo, sd.flow_hi)
+        u = np.clip(np.asarray(warm.supply_temp_c, float), pb.supply_temp_min_c, pb.supply_temp_max_c).copy()
+        if pb.u_hold_c is not None:
+            u[0] = pb.u_hold_c
+        for k in range(1, pb.horizon):
+            if not sd.new_block[k]:
+                u[k] = u[k - 1]
+        s = np.clip(np.asarray(warm.heater_duty, float), 0.0, sd.heater_ub)
+        return self._iterate(pb, sd, v, u, s)
+
+    # ------------------------------------------------------------------ LP numbers
+    def numbers(self, pb: MpcProblem, sd: StaticData, it: Iterate, radius: float | None) -> LpNumbers:
+        """Every number of the LP linearised at ``it``: trust region ``radius`` [m^3/s], or the
+        fixed-flow (polish) LP for ``radius=None``."""
+        lay = self.layout
+        n, h = pb.n_rooms, pb.horizon
+        mp = it.interval
+        tb, db = it.t[:, :-1], it.d[:, :-1]
+        d_dv = mp.d_phi * tb + mp.d_psi * db + mp.d_g_u * it.u[None, :] + mp.d_g_s * it.s + mp.d_c   # dT_{k+1}/dv_room
+        g_v = d_dv * sd.room_share[:, None]
+        delta0 = sd.delta_free_k
+        rhs = mp.c - g_v * it.v[sd.room_channel] + mp.psi * delta0[:, :-1]
+        t_ret = 0.5 * (it.t[:, :-1] + it.t[:, 1:]).mean(axis=0)
+        sig = np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
+        v_tot = it.v.sum(axis=0)
         u_lo = np.full(h, pb.supply_temp_min_c)
         u_hi = np.full(h, pb.supply_temp_max_c)
         if pb.u_hold_c is not None:
             u_lo[0] = u_hi[0] = pb.u_hold_c
         m_lo, m_hi = np.full(h, -60.0), np.full(h, 60.0)
-        if radius is None:                    # polish: V fixed, no trust region elsewhere
-            v_lo = v_hi = vbar_c.copy()
+        if radius is None:
+            v_lo = v_hi = it.v.copy()
         else:
-            v_lo = np.maximum(c_lo, vbar_c - radius)
-            v_hi = np.minimum(c_hi, vbar_c + radius)
-            # u and m enter linearly for fixed V: their model error is only (V - Vbar)(u - ubar), so
-            # their radius keeps a floor instead of shrinking with the flow radius
-            du = max(radius * self.opt.u_scale_k_per_m3_s, self.opt.u_radius_floor_k)
-            u_lo = np.maximum(u_lo, ub - du)
-            u_hi = np.minimum(u_hi, ub + du)
-            m_lo, m_hi = it["mx"] - du, it["mx"] + du
-        nb = pb.new_block()
-        hold_lo = np.where(nb[1:], -BIG, 0.0)
-        hold_hi = np.where(nb[1:], BIG, 0.0)
-        s_ub, w_ub = pb.spot_bounds()
-        (clo0, chi0), (clo1, chi1) = pb.comfort_bounds_at(0), pb.comfort_bounds_at(1)
-        clo, chi = np.stack([clo0, clo1], axis=-1), np.stack([chi0, chi1], axis=-1)   # (n, H, 2)
+            v_lo = np.maximum(sd.flow_lo, it.v - radius)
+            v_hi = np.minimum(sd.flow_hi, it.v + radius)
+            # u and m enter linearly for fixed V: their model error is only (V - V̄)(u - ū)
+            du = radius * self.opt.u_scale_k_per_m3_s
+            u_lo = np.maximum(u_lo, it.u - du)
+            u_hi = np.minimum(u_hi, it.u + du)
+            m_lo, m_hi = it.mx - du, it.mx + du
+        hold_free = sd.new_block[1:]
+        hold_lo = np.where(hold_free, -np.inf, 0.0)
+        hold_hi = np.where(hold_free, np.inf, 0.0)
         zlo, zhi = [], []
-        zocc = pb.zone_occupied()
-        for z, ch in enumerate(pb.zone_channels):
-            if len(ch) > 1:
-                zlo.append(pb.zone_min_flow_occupied_m3_s[z] * zocc[z])
-                zhi.append(np.full(h, pb.zone_max_flow_m3_s[z]))
-        gh = pb.ahu_rho_sigma / pb.eta_heating
-        gc = pb.ahu_rho_sigma / pb.eta_cooling
-        vtan = np.empty((h, len(FAN_TANGENTS_M3_S) + 1))
-        vtan[:, :-1] = FAN_TANGENTS_M3_S
-        vtan[:, -1] = vtot
-        return dict(vtan=vtan, 
-            phi=mp.phi, psi=mp.psi, gu=mp.g_u, gs=mp.g_s, gv=gv, c0=c0, bn=mp.b_n, ls=mp.l_s, lc=mp.l_c,
-            lsr=mp.l_s if pb.occupant_heat_comfort == "robust" else np.zeros_like(mp.l_s),
-            T0=np.asarray(pb.t0_c, float), D0=np.zeros(n) if pb.single_region else np.asarray(pb.delta0_k, float),
-            v_lo=v_lo, v_hi=v_hi, u_lo=u_lo, u_hi=u_hi, m_lo=m_lo, m_hi=m_hi, hold_lo=hold_lo, hold_hi=hold_hi,
-            sig=sig, tex=t_out, vbar=vtot, dum=dum, s_ub=s_ub, w_ub=w_ub,
-            clo=np.where(np.isfinite(clo), clo, -BIG), chi=np.where(np.isfinite(chi), chi, BIG),
-            zlo=np.array(zlo).reshape(-1, h), zhi=np.array(zhi).reshape(-1, h), gh=gh, gc=gc,
-            rmin=pb.recirc_min, rmax=pb.recirc_max, tmin=pb.room_temp_min_c, tmax=pb.room_temp_max_c,
-            kf=pb.k_fan_kw_s2_m6, dt=pb.dt_h, qhe=np.asarray(pb.room_params["q_he"], float),
-            Mc=pb.penalty_comfort_kwh_per_k, Ml=pb.penalty_limits_kwh_per_k,
+        for z in lay.multi_zones:
+            zlo.append(pb.zone_min_flow_occupied_m3_s[z] * sd.zone_occupied[z])
+            zhi.append(np.full(h, pb.zone_max_flow_m3_s[z]))
+        v_tan = np.empty((h, len(FAN_TANGENTS_M3_S) + 1))
+        v_tan[:, :-1] = FAN_TANGENTS_M3_S
+        v_tan[:, -1] = v_tot
+        limit_lo = pb.room_temp_min_c + np.maximum(0.0, -delta0[:, 1:])
+        limit_hi = pb.room_temp_max_c - np.maximum(0.0, delta0[:, 1:])
+        comfort = comfort_rows(lay, sd, limit_lo, limit_hi, penalty_comfort=pb.penalty_comfort_kwh_per_k,
+                               penalty_limits=pb.penalty_limits_kwh_per_k)
+        return LpNumbers(
+            phi=mp.phi, psi=mp.psi, g_u=mp.g_u, g_s=mp.g_s, g_v=g_v, rhs_dyn=rhs, b_n=mp.b_n, l_s=mp.l_s,
+            t0_c=np.asarray(pb.t0_c, float), v_lo=v_lo, v_hi=v_hi, u_lo=u_lo, u_hi=u_hi, m_lo=m_lo, m_hi=m_hi,
+            hold_lo=hold_lo, hold_hi=hold_hi, sig=sig, t_out_c=sd.t_out_c, r_min=pb.recirc_min, r_max=pb.recirc_max,
+            v_bar_total=v_tot, du_bar=it.u - it.mx, g_heat=pb.ahu_rho_sigma / pb.eta_heating,
+            g_cool=pb.ahu_rho_sigma / pb.eta_cooling, k_fan=pb.k_fan_kw_s2_m6, v_tangent=v_tan,
+            zone_lo=np.array(zlo).reshape(-1, h), zone_hi=np.array(zhi).reshape(-1, h),
+            heater_ub=sd.heater_ub, fan_ub=sd.fan_ub, limit_lo=limit_lo, limit_hi=limit_hi, **comfort,
+            dt_h=pb.dt_h, q_he_kw=sd.q_he_kw, penalty_comfort=pb.penalty_comfort_kwh_per_k,
+            penalty_limits=pb.penalty_limits_kwh_per_k,
         )
 
-    def _push_pyomo(self, x: dict[str, np.ndarray]) -> None:
-        """Update path "pyomo": write every mutable Param, then ``update_parameters``."""
-        m = self.model
-        n, h = self.n, self.h
+    def lp_arrays(self, x: LpNumbers) -> HighsLpArrays:
+        """The LP for these numbers, from the selected assembly path."""
+        if self._pyomo is not None:
+            return self._pyomo.lp_arrays(x)
+        return self.layout.assemble(x)
 
-        def put2(param, arr):
-            for (i, k), pd in param.items():
-                pd.value = float(arr[i, k])
+    # ------------------------------------------------------------------ LP solve
+    def _solve_lp(self, lp: HighsLpArrays, x: LpNumbers, basis: object | None) -> LpSolution:
+        hs = self.highs
+        t0 = time.perf_counter()
+        hs.passModel(self.layout.n_cols, self.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset,
+                     lp.col_cost, lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper,
+                     lp.a_start, lp.a_index, lp.a_value, self._continuous)
+        if basis is not None:
+            hs.setBasis(basis)
+        hs.run()
+        st = hs.getModelStatus()
+        its = int(hs.getInfo().simplex_iteration_count)
+        ok = st == highspy.HighsModelStatus.kOptimal
+        if not ok and basis is not None:
+            # numerical trouble from the start basis: solve once more from the slack basis
+            hs.clearSolver()
+            hs.run()
+            st = hs.getModelStatus()
+            its += int(hs.getInfo().simplex_iteration_count)
+            ok = st == highspy.HighsModelStatus.kOptimal
+        dt = time.perf_counter() - t0
+        if not ok:
+            empty = np.zeros(0)
+            return LpSolution(False, str(st), np.inf, empty, empty, empty, its, dt, x)
+        sol = hs.getSolution()
+        return LpSolution(True, str(st), float(hs.getInfo().objective_function_value), np.asarray(sol.col_value),
+                          np.asarray(sol.row_value), np.asarray(sol.row_dual), its, dt, x)
 
-        def put1(param, arr):
-            for k, pd in param.items():
-                pd.value = float(np.broadcast_to(arr, (h,))[k] if np.ndim(arr) else arr)
-        for name in ("phi", "psi", "gu", "gs", "gv", "c0", "bn", "ls", "lc", "lsr"):
-            put2(getattr(m, name), x[name])
-        for name in ("clo", "chi"):
-            for (i, k, e), pd in getattr(m, name).items():
-                pd.value = float(x[name][i, k, e])
-        put2(m.vtan, x["vtan"])
-        put2(m.slb, np.zeros((n, h)))
-        put2(m.sub, x["s_ub"])
-        put2(m.wub, x["w_ub"])
-        put2(m.vlb, x["v_lo"])
-        put2(m.vub, x["v_hi"])
-        for j in range(n):
-            m.T0[j] = float(x["T0"][j])
-            m.D0[j] = float(x["D0"][j])
-            m.qhe[j] = float(x["qhe"][j])
-        for name, key in (("ulb", "u_lo"), ("uub", "u_hi"), ("mlb", "m_lo"), ("mub", "m_hi"), ("sig", "sig"),
-                          ("tex", "tex"), ("vbar", "vbar"), ("dum", "dum"), ("rmin", "rmin"), ("rmax", "rmax"),
-                          ("gh", "gh"), ("gc", "gc"), ("kf", "kf"), ("dt", "dt")):
-            put1(getattr(m, name), x[key])
-        for k in range(1, h):
-            m.hlo[k] = float(x["hold_lo"][k - 1])
-            m.hhi[k] = float(x["hold_hi"][k - 1])
-        zi = 0
-        for z, ch in enumerate(self.zone_channels):
-            if len(ch) > 1:
-                for k in range(h):
-                    m.zlo[z, k] = float(x["zlo"][zi, k])
-                    m.zhi[z, k] = float(x["zhi"][zi, k])
-                zi += 1
-        m.tmin = x["tmin"]
-        m.tmax = x["tmax"]
-        m.Mc = x["Mc"]
-        m.Ml = x["Ml"]
-        self.solver.update_parameters()
+    def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
+        """An alien start basis from status codes (``_status``); HiGHS completes and repairs it
+        (a basis read off a point has the wrong number of basic variables where it is degenerate)."""
+        b = highspy.HighsBasis()
+        lut = self._status_lut
+        b.col_status = [lut[i] for i in col_status.tolist()]
+        b.row_status = [lut[i] for i in row_status.tolist()]
+        b.valid = True
+        b.alien = True
+        return b
 
-    def _coeffs(self, group: str, rows: np.ndarray, cols: np.ndarray, vals: np.ndarray) -> None:
-        """Write matrix entries of one group, skipping those equal to the value last written.
-
-        highspy has no bulk coefficient update, so each entry is one ``changeCoeff`` call (~2 us);
-        many entries do not change between SCP iterations (mixing rows unless the sign flips, the
-        fixed fan tangents, dynamics where the flow did not move), so only the changed ones go in."""
-        vals = np.asarray(vals, dtype=float).ravel()
-        last = self._cache.get(group)
-        if last is None or last.shape != vals.shape:
-            idx = np.arange(vals.size)
-        else:
-            idx = np.flatnonzero(vals != last)
-        if idx.size:
-            cc = self.highs.changeCoeff
-            for r_, c_, v_ in zip(rows[idx].tolist(), cols[idx].tolist(), vals[idx].tolist()):
-                cc(r_, c_, v_)
-        self._cache[group] = vals.copy()
-
-    def _push_direct(self, x: dict[str, np.ndarray], first: bool) -> None:
-        """Update path "direct": the same numbers written into the persistent HiGHS model."""
-        hs, ix = self.highs, self.ix
-        n, h = self.n, self.h
-        if not hasattr(self, "_cache"):
-            self._cache = {}
-        rT = ix["dynT"]
-        for name, colkey in (("phi", "T_k"), ("psi", "D_k"), ("gu", "u_room"), ("gs", "S"), ("gv", "V_room")):
-            self._coeffs("dyn-" + name, rT, ix[colkey], -x[name])
-        c0 = x["c0"].ravel()
-        hs.changeRowsBounds(len(rT), rT, c0, c0)
-        lc = x["lc"].ravel()
-        rD = ix["dynD"]
-        hs.changeRowsBounds(len(rD), rD, lc, lc)
-        if first:
-            self._coeffs("dynD-bn", rD, ix["D_k"], -x["bn"])
-            self._coeffs("dynD-ls", rD, ix["S"], -x["ls"])
-            self._coeffs("dynDS-bn", ix["dynDS"], ix["DS_k"], -x["bn"])
-            self._coeffs("dynDS-ls", ix["dynDS"], ix["S"], -x["lsr"])
-        hs.changeRowsBounds(n, ix["initT"], x["T0"], x["T0"])
-        hs.changeRowsBounds(n, ix["initD"], x["D0"], x["D0"])
-        if h > 1:
-            hs.changeRowsBounds(h - 1, ix["hold"], x["hold_lo"], x["hold_hi"])
-        hs.changeColsBounds(ix["V"].size, ix["V"], x["v_lo"].ravel(), x["v_hi"].ravel())
-        hs.changeColsBounds(h, ix["u"], x["u_lo"], x["u_hi"])
-        hs.changeColsBounds(h, ix["mx"], x["m_lo"], x["m_hi"])
-        if first:
-            hs.changeColsBounds(n * h, ix["S"], np.zeros(n * h), x["s_ub"].ravel())
-            hs.changeColsBounds(n * h, ix["w"], np.zeros(n * h), x["w_ub"].ravel())
-            inf = np.full(n * h, np.inf)
-            for key, lo, e in (("comfLo0", True, 0), ("comfLo1", True, 1), ("comfHi0", False, 0), ("comfHi1", False, 1)):
-                b = x["clo" if lo else "chi"][:, :, e].ravel()
-                if lo:
-                    hs.changeRowsBounds(n * h, ix[key], b, inf)
-                else:
-                    hs.changeRowsBounds(n * h, ix[key], -inf, b)
-            if ix["zone"].size:
-                hs.changeRowsBounds(ix["zone"].size, ix["zone"], x["zlo"].ravel(), x["zhi"].ravel())
-        # mixing rows: sig * (m - rmin Tret - (1 - rmin) Tex) >= 0 and sig * (rmax Tret + (1 - rmax) Tex - m) >= 0
-        sig, tex = np.asarray(x["sig"], float), x["tex"]
-        rmin, rmax = float(x["rmin"]), float(x["rmax"])
-        wret = 0.5 / n
-        mx = ix["mx"]
-        self._coeffs("mixA-m", ix["mixA"], mx, sig)
-        self._coeffs("mixB-m", ix["mixB"], mx, -sig)
-        tr0 = np.stack(ix["T_room"], axis=0)            # (h, n) columns of T_k of each room
-        tr1 = np.stack(ix["T_room1"], axis=0)
-        rows_a = np.repeat(ix["mixA"], n)
-        rows_b = np.repeat(ix["mixB"], n)
-        sa = np.repeat(-sig * rmin * wret, n)
-        sb = np.repeat(sig * rmax * wret, n)
-        self._coeffs("mixA-T0", rows_a, tr0.ravel(), sa)
-        self._coeffs("mixA-T1", rows_a, tr1.ravel(), sa)
-        self._coeffs("mixB-T0", rows_b, tr0.ravel(), sb)
-        self._coeffs("mixB-T1", rows_b, tr1.ravel(), sb)
-        inf_h = np.full(h, np.inf)
-        hs.changeRowsBounds(h, ix["mixA"], sig * (1.0 - rmin) * tex, inf_h)
-        hs.changeRowsBounds(h, ix["mixB"], -sig * (1.0 - rmax) * tex, inf_h)
-        # coil rows: qh - gh (vbar u - vbar m + dum V) >= -gh vbar dum ; qc - gc (vbar m - vbar u - dum V) >= gc vbar dum
-        gh, gc = float(x["gh"]), float(x["gc"])
-        vbar, dum = np.asarray(x["vbar"], float), np.asarray(x["dum"], float)
-        rH, rC, cu = ix["heat"], ix["cool"], ix["u"]
-        vch = ix["V_chan"]                                  # (nc, h)
-        nc = vch.shape[0]
-        self._coeffs("heat-u", rH, cu, -gh * vbar)
-        self._coeffs("heat-m", rH, mx, gh * vbar)
-        self._coeffs("cool-m", rC, mx, -gc * vbar)
-        self._coeffs("cool-u", rC, cu, gc * vbar)
-        self._coeffs("heat-V", np.tile(rH, nc), vch.ravel(), np.tile(-gh * dum, nc))
-        self._coeffs("cool-V", np.tile(rC, nc), vch.ravel(), np.tile(gc * dum, nc))
-        # fan tangents: pf - 2 kf vt V >= -kf vt^2
-        kf = float(x["kf"])
-        vt = x["vtan"]
-        nt = vt.shape[1]
-        rF = ix["fan"].reshape(h, nt)
-        self._coeffs("fan-V", np.tile(rF.ravel(), nc), np.repeat(vch, nt, axis=1).ravel(),
-                     np.tile((-2.0 * kf * vt).ravel(), nc))
-        hs.changeRowsBounds(h * nt, ix["fan"], (-kf * vt * vt).ravel(), np.full(h * nt, np.inf))
-        hs.changeRowsBounds(h, ix["heat"], -gh * vbar * dum, inf_h)
-        hs.changeRowsBounds(h, ix["cool"], gc * vbar * dum, inf_h)
-
-    def _sync_static_pyomo(self, pb: MpcProblem) -> None:
-        """Constant objective data (dt, k_f, Q_he, penalties, limits) via the Pyomo path once."""
-        x = self._numbers(pb, self._trivial_iterate(pb), None)
-        self._push_pyomo(x)
-        self._cache = {}            # the Pyomo path rewrote the matrix: the direct path must write everything
+    def _certificate(self, pb: MpcProblem, sd: StaticData, it: Iterate, lp: LpSolution, radius: float) -> float | None:
+        """Upper bound on the decrease the trust-region LP at ``it`` (radius ``radius``) could predict,
+        from the duals of the fixed-flow LP ``lp`` at the same flows; None if it does not apply."""
+        if not (self.opt.certificate and lp.ok):
+            return None
+        x = self.numbers(pb, sd, it, radius)
+        if not np.array_equal(x.sig, lp.numbers.sig):
+            return None
+        rows, pos, val = self.layout.v_column_entries(x)
+        d = -np.bincount(pos, weights=val * lp.row_dual[rows], minlength=it.v.size).reshape(it.v.shape)
+        gain = np.maximum.reduce([d * (it.v - x.v_lo), d * (it.v - x.v_hi), np.zeros_like(d)])
+        return max(0.0, it.merit - lp.objective) + float(gain.sum())
 
     # ------------------------------------------------------------------ solve
-    def _trivial_iterate(self, pb: MpcProblem) -> dict[str, np.ndarray]:
-        c_lo, c_hi = pb.channel_bounds()
-        v = np.clip(np.full_like(c_lo, 0.05), c_lo, c_hi)
-        u = np.full(pb.horizon, 22.0 if pb.u_hold_c is None else pb.u_hold_c)
-        return self._iterate_from_plan(pb, Plan(v, u, np.zeros((pb.n_rooms, pb.horizon))))
+    def solve(self, pb: MpcProblem, warm: Plan | None = None,
+              previous_lp: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> ScpResult:
+        """Solve one instance; ``warm`` is the initial iterate (e.g. the previous plan shifted).
 
-    @staticmethod
-    def _free_u_where_no_flow(pb: MpcProblem, plan: Plan) -> Plan:
-        """Re-seat u of every hour block without any flow where a flow would be useful.
-
-        Where V = 0 the value of u changes nothing, but it sets the LP's linearisation: the flow's
-        effect on the rooms is rho sigma (u - T) and on the coil power rho sigma |u - m| / eta, both
-        linear in u with the slope at the iterate. An arbitrary u (12 degC left from a cooling hour
-        in winter, or kept from a hot afternoon at night) makes every flow look useless, and the LP
-        cannot see that u and V together help: this is a saddle of the bilinear model at V = 0. The
-        block's u is therefore moved to the value that makes a flow most useful for what the rooms
-        need at the iterate (the objective of the plan is unchanged):
-
-        * rooms below the lower edge of their comfort band (heating): u = u_max;
-        * otherwise (cooling): u = T_ex if the outdoor air is cooler than the rooms (free cooling:
-          u = T_mx at r = 0 costs no coil power), else u_min.
-        """
-        u = np.asarray(plan.supply_temp_c, float).copy()
-        vt = np.asarray(plan.flow_m3_s, float).sum(axis=0)
-        nb = pb.new_block().copy()
-        held = not nb[0]
-        nb[0] = True
-        block = np.cumsum(nb) - 1
-        tex = np.asarray(pb.t_out_c, float)
-        empty = [b for b in range(int(block[-1]) + 1) if not (b == 0 and held) and np.all(vt[block == b] <= 1e-9)]
-        if not empty:
-            return plan
-        t, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), room_flows(pb, plan.flow_m3_s), u,
-                        np.asarray(plan.heater_duty, float), tex, pb.occ(), pb.params(), n_sub=pb.n_sub, tau_s=pb.tau_s,
-                        single_region=pb.single_region)
-        t_low = float(np.mean(pb.t_low_c))
-        for b in empty:
-            ks = np.flatnonzero(block == b)
-            t_room = float(t[:, ks + 1].mean())
-            t_ex = float(tex[ks].mean())
-            if t_room < t_low:
-                val = pb.supply_temp_max_c
-            elif t_ex < t_room:
-                val = t_ex
-            else:
-                val = pb.supply_temp_min_c
-            u[ks] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
-        return Plan(plan.flow_m3_s, u, plan.heater_duty)
-
-    def _iterate_from_plan(self, pb: MpcProblem, plan: Plan) -> dict[str, np.ndarray]:
-        plan = self._free_u_where_no_flow(pb, plan)
-        ev = evaluate(pb, Plan(plan.flow_m3_s, plan.supply_temp_c, plan.heater_duty))
-        t_ret = 0.5 * (ev.t_c[:, :-1] + ev.t_c[:, 1:]).mean(axis=0)
-        _, t_mx = best_mixing(pb, np.asarray(plan.supply_temp_c, float), t_ret, np.asarray(pb.t_out_c, float))
-        return dict(V=np.asarray(plan.flow_m3_s, float), u=np.asarray(plan.supply_temp_c, float),
-                    S=np.asarray(plan.heater_duty, float), T=ev.t_c, D=ev.delta_k, mx=t_mx, ev=ev)
-
-    def _sanitize(self, pb: MpcProblem, plan: Plan) -> Plan:
-        """Project a warm-start plan onto the bounds (flows, u, hold, SPOT)."""
-        c_lo, c_hi = pb.channel_bounds()
-        v = np.clip(np.asarray(plan.flow_m3_s, float), c_lo, c_hi)
-        u = np.clip(np.asarray(plan.supply_temp_c, float), pb.supply_temp_min_c, pb.supply_temp_max_c).copy()
-        if pb.u_hold_c is not None:
-            u[0] = pb.u_hold_c
-        nb = pb.new_block()
-        for k in range(1, pb.horizon):
-            if not nb[k]:
-                u[k] = u[k - 1]
-        s_ub, _ = pb.spot_bounds()
-        s = np.clip(np.asarray(plan.heater_duty, float), 0.0, s_ub)
-        return Plan(v, u, s)
-
-    def _run_qp(self, time_left_s: float = 1e9) -> tuple[bool, str, float]:
-        # HiGHS compares time_limit with the CUMULATIVE run time of this Highs object (all earlier
-        # run() calls; ERGO-Code/HiGHS issues #1331, #1477), so the limit is offset by getRunTime().
-        # Without the offset, every solve after ~time_budget_s of total HiGHS time hit kTimeLimit.
-        self.highs.setOptionValue("time_limit", float(self.highs.getRunTime()) + max(float(time_left_s), 1e-3))
-        t0 = time.perf_counter()
-        self.highs.run()
-        st = self.highs.getModelStatus()
-        dt = time.perf_counter() - t0
-        ok = st == highspy.HighsModelStatus.kOptimal
-        if not ok:
-            # numerical trouble after many in-place updates: drop the basis and re-solve once
-            self.highs.clearSolver()
-            self.highs.run()
-            st = self.highs.getModelStatus()
-            ok = st == highspy.HighsModelStatus.kOptimal
-            dt = time.perf_counter() - t0
-        return ok, str(st), dt
-
-    def _read(self, pb: MpcProblem) -> tuple[dict[str, np.ndarray], float]:
-        sol = np.asarray(self.highs.getSolution().col_value)
-        ix = self.ix
-        n, h = self.n, self.h
-        out = dict(V=sol[ix["V"]].reshape(len(self.channel_rooms), h), u=sol[ix["u"]], S=sol[ix["S"]].reshape(n, h),
-                   w=sol[ix["w"]].reshape(n, h), mx=sol[ix["mx"]], T=sol[ix["T_all"]].reshape(n, h + 1),
-                   D=sol[ix["D_all"]].reshape(n, h + 1))
-        return out, float(self.highs.getInfo().objective_function_value)
-
-    def _polish(self, pb: MpcProblem, it: dict, merit: float, first: bool = False) -> tuple[dict, float, float]:
-        """Exact LP in (u, m, S, w, states) for the iterate's fixed flows; keep it if not worse."""
-        x = self._numbers(pb, it, None)
-        if self.opt.update == "direct":
-            self._push_direct(x, first)
-        else:
-            self._push_pyomo(x)
-        ok, _, dt = self._run_qp()
-        if ok:
-            sol, _ = self._read(pb)
-            cand = self._iterate_from_plan(pb, Plan(it["V"], sol["u"], sol["S"]))
-            if cand["ev"].objective <= merit + 1e-9 * max(1.0, abs(merit)):
-                return cand, cand["ev"].objective, dt
-        return it, merit, dt
-
-    def solve(self, pb: MpcProblem, warm: Plan | None = None) -> ScpResult:
-        """Solve one instance; ``warm`` is the initial iterate (e.g. the previous plan shifted)."""
+        ``previous_lp``: the ``lp_points`` of the previous decision's result, when ``warm`` is that
+        decision's plan shifted by one step; the first LP of each kind then starts from the basis
+        of the same LP of the previous decision, shifted with the plan."""
         if not self.matches(pb):
             raise ValueError("problem structure differs from the one this solver was built for")
-        t_start = time.perf_counter()
         o = self.opt
+        t_start, c_start = time.perf_counter(), time.process_time()
+        sd = static_data(pb)
+        it = self._start(pb, sd, warm)
+        history = [it.merit]
+        n_lp = n_simplex = n_skipped = 0
         highs_s = 0.0
-        if not getattr(self, "_static_done", False) or self.opt.update == "pyomo":
-            self._sync_static_pyomo(pb)
-            self._static_done = True
-        first = True
-        it = self._iterate_from_plan(pb, self._sanitize(pb, warm)) if warm is not None else self._trivial_iterate(pb)
-        merit = it["ev"].objective
-        history = [merit]
-        if o.polish_first:
-            it, merit, dt = self._polish(pb, it, merit, first=first)
-            first = False            # the polish push wrote the static rows (comfort, zone, SPOT bounds)
-            highs_s += dt
-            history.append(merit)
-        radius = o.radius_init
+        bases: dict[str, object] = {}                # last basis of each LP kind in this solve
+        last_basis: object | None = None
+        carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
+        points: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         status = "max-iter"
-        n_qp = 0
+        radius = o.radius_init
+        last_polish: LpSolution | None = None      # fixed-flow LP whose flows are it.v, if any
         k_it = 0
-        for k_it in range(1, o.max_iter + 1):
+
+        def tol() -> float:
+            return o.tol_rel * abs(it.merit) + o.tol_abs
+
+        def guard() -> str | None:
             if time.perf_counter() - t_start > o.time_budget_s:
-                status = "time-budget"
+                return GUARD_STATUS
+            if n_lp >= o.max_lps:
+                return "lp-limit"
+            return None
+
+        def run(x: LpNumbers, kind: str) -> LpSolution:
+            """Solve one LP of ``kind`` ("polish": flows fixed, "tr": trust region) from the best start:
+            the last basis of that kind in this solve, else the previous decision's LP of that kind
+            shifted, else the last basis of any kind, else the basis of the iterate's own point."""
+            nonlocal n_lp, n_simplex, highs_s, last_basis
+            lp = self.lp_arrays(x)
+            start = bases.get(kind)
+            if start is None and kind in carried:
+                start = self._basis(*carried.pop(kind))
+            if start is None:
+                start = last_basis
+            if start is None and o.warm_basis:
+                col, act = primal_point(self.layout, it, x, lp, sd.delta_free_k)
+                start = self._basis(_status(col, lp.col_lower, lp.col_upper), _status(act, lp.row_lower, lp.row_upper))
+            c0 = time.process_time()
+            res = self._solve_lp(lp, x, start)
+            if self.trace is not None:
+                self.trace.append((n_lp, kind, res.simplex_iterations, time.process_time() - c0, res.status))
+            n_lp += 1
+            n_simplex += res.simplex_iterations
+            highs_s += res.seconds
+            if res.ok:
+                last_basis = bases[kind] = self.highs.getBasis()
+                points[kind] = (_status(res.col, lp.col_lower, lp.col_upper),
+                                _status(res.row_value, lp.row_lower, lp.row_upper))
+            return res
+
+        def polish(at: Iterate, bound: float) -> tuple[Iterate, LpSolution | None]:
+            """Exact LP for the flows of ``at``; the re-simulated result if it is not worse than ``bound``."""
+            x = self.numbers(pb, sd, at, None)
+            res = run(x, "polish")
+            if not res.ok:
+                return at, None
+            sol = self._read(res)
+            cand = self._iterate(pb, sd, at.v, sol["u"], sol["s"])
+            if cand.merit <= bound + 1e-9 * max(1.0, abs(bound)):
+                return cand, res
+            return at, None
+
+        if o.polish_first:
+            stop = guard()
+            if stop is None:
+                it, last_polish = polish(it, it.merit)
+                history.append(it.merit)
+        for k_it in range(1, o.max_iter + 1):
+            if last_polish is not None:
+                cert = self._certificate(pb, sd, it, last_polish, radius)
+                if self.trace is not None:
+                    self.trace.append(("cert", cert, tol(), radius))
+                if cert is not None and cert <= tol():
+                    status = "ok"
+                    n_skipped += 1
+                    k_it -= 1
+                    break
+            stop = guard()
+            if stop is not None:
+                status = stop
+                k_it -= 1
                 break
-            x = self._numbers(pb, it, radius)
-            if o.update == "direct":
-                self._push_direct(x, first)
-            else:
-                self._push_pyomo(x)
-            first = False
-            ok, st, dt = self._run_qp(o.time_budget_s - (time.perf_counter() - t_start))
-            highs_s += dt
-            n_qp += 1
-            if not ok:
+            x = self.numbers(pb, sd, it, radius)
+            res = run(x, "tr")
+            if not res.ok:
                 radius *= 0.25
                 if radius < o.radius_min:
-                    status = f"solver-error: {st}"
+                    status = f"solver-error: {res.status}"
                     break
                 continue
-            sol, model_obj = self._read(pb)
-            predicted = merit - model_obj
-            if predicted <= o.tol_rel * abs(merit) + o.tol_abs:
+            sol = self._read(res)
+            predicted = it.merit - res.objective
+            if self.trace is not None:
+                self.trace.append(("pred", predicted, tol(), radius))
+            if predicted <= tol():
                 status = "ok"
                 break
-            cand = self._iterate_from_plan(pb, Plan(sol["V"], sol["u"], sol["S"]))
-            actual = merit - cand["ev"].objective
+            cand = self._iterate(pb, sd, sol["v"], sol["u"], sol["s"])
+            cand_polish: LpSolution | None = None
+            actual = it.merit - cand.merit
             ratio = actual / predicted
-            if o.soc and ratio < o.soc_below_ratio:
-                # Second-order correction. The LP rides the comfort edge with its linearised states, so a
-                # good flow step is often rejected for a few hundredths of a kelvin of true violation
-                # (x M_c = 100 kWh/K). With the candidate's flows fixed the model is exact: re-solve
-                # (u, m, S, w) for them and judge that point instead.
-                cand2, merit2, dt = self._polish(pb, cand, np.inf)
-                highs_s += dt
-                n_qp += 1
-                if merit2 < cand["ev"].objective:
-                    cand = cand2
-                    actual = merit - merit2
+            if o.soc and ratio < o.soc_below_ratio and guard() is None:
+                # second-order correction: with the candidate's flows fixed the model is exact, so
+                # re-solve (u, m, S, w) for them and judge that point instead (docs/mpc.md §3 step 4)
+                cand2, pol = polish(cand, np.inf)
+                if pol is not None and cand2.merit < cand.merit:
+                    cand, cand_polish = cand2, pol
+                    actual = it.merit - cand.merit
                     ratio = actual / predicted
-            if self.debug:
-                print(f"it {k_it} radius {radius:.4g} pred {predicted:.4g} act {actual:.4g} ratio {ratio:.3f} "
-                      f"dV {np.max(np.abs(sol['V'] - it['V'])):.3g} du {np.max(np.abs(sol['u'] - it['u'])):.3g}")
             if ratio >= o.accept_ratio:
-                step = max(np.max(np.abs(sol["V"] - it["V"])), 0.0)
-                it, merit = cand, cand["ev"].objective
-                history.append(merit)
-                if o.polish_every:
-                    it, merit, dt = self._polish(pb, it, merit)
-                    highs_s += dt
-                    n_qp += 1
+                step = float(np.max(np.abs(sol["v"] - it.v)))
+                it = cand
+                last_polish = cand_polish
+                history.append(it.merit)
                 if ratio >= o.good_ratio and step >= 0.9 * radius:
                     radius = min(2.0 * radius, o.radius_max)
                 elif ratio < 0.25:
@@ -700,11 +441,171 @@ class ScpMpcSolver:
             if radius < o.radius_min:
                 status = "ok"
                 break
-        if o.polish and not status.startswith("solver-error"):
-            it, merit, dt = self._polish(pb, it, merit)
-            highs_s += dt
-            n_qp += 1
-            history.append(merit)
-        plan = Plan(it["V"], it["u"], it["S"], recirc=it["ev"].recirc, fan_effect_pmv=it["ev"].fan_effect_pmv)
-        return ScpResult(plan=plan, evaluation=it["ev"], status=status, iterations=k_it, qp_solves=n_qp,
-                         wall_s=time.perf_counter() - t_start, highs_s=highs_s, history=history)
+        if o.polish and not status.startswith("solver-error") and status not in (GUARD_STATUS, "lp-limit"):
+            known = last_polish is not None and np.array_equal(self.numbers(pb, sd, it, None).sig, last_polish.numbers.sig)
+            if known:
+                n_skipped += 1
+            elif guard() is None:
+                it, _ = polish(it, it.merit)
+                history.append(it.merit)
+        plan = Plan(it.v, it.u, it.s, recirc=it.ev.recirc, fan_effect_pmv=it.ev.fan_effect_pmv)
+        return ScpResult(plan=plan, evaluation=it.ev, status=status, iterations=max(k_it, 0), lp_solves=n_lp,
+                         simplex_iterations=n_simplex, wall_s=time.perf_counter() - t_start,
+                         cpu_s=time.process_time() - c_start, highs_s=highs_s, lps_skipped=n_skipped, history=history,
+                         lp_points=points)
+
+    def _read(self, res: LpSolution) -> dict[str, np.ndarray]:
+        c = self.layout.cols
+        col = res.col
+        out = {"v": col[c["V"]], "u": col[c["u"]], "m": col[c["m"]]}
+        out["s"] = col[c["S"]] if "S" in c else np.zeros((self.layout.n, self.layout.h))
+        return out
+
+
+# ---------------------------------------------------------------------- helpers (pure)
+def comfort_rows(lay: LpLayout, sd: StaticData, limit_lo: np.ndarray, limit_hi: np.ndarray, *,
+                 penalty_comfort: float, penalty_limits: float) -> dict[str, object]:
+    """Right-hand sides (Delta^0 moved in), slack bounds and slack costs of the comfort rows of ``lay``.
+
+    ``limit_lo``/``limit_hi`` (n, H): rhs of the room limits at grid points 1..H.
+
+    Merged rows (no fan): grid point p bounds interval p-1 (at its end) and interval p (at its
+    start); its bound is theirs (equal when both are occupied) and its slack costs M_c times the
+    number of occupied intervals among them, so that the penalty equals that of the per-interval
+    rows. With merged limits (``lay.merged_limits``) the row also carries the room limit l of that
+    grid point: T + s_c + s_l >= max(c, l) with s_c <= c - l, cost(s_c) = w M_c and
+    cost(s_l) = w M_c + M_l, whose penalty is w M_c (c - T)+ + M_l (l - T)+ exactly (c >= l: the
+    comfort band inside the room limits); the upper side mirrors it."""
+    lo0, lo1 = sd.comfort_lo
+    hi = sd.comfort_hi
+    d0 = sd.delta_free_k
+    n, h = lo0.shape
+    if not lay.merged_comfort:
+        lo = np.stack([lo0 - d0[:, :h], lo1 - d0[:, 1:]], axis=-1)
+        up = np.stack([hi - d0[:, :h], hi - d0[:, 1:]], axis=-1)
+        inf = np.full(lo.shape, np.inf)
+        cost = np.full(lo.shape, penalty_comfort)
+        return dict(comfort_lo=lo, comfort_hi=up, comfort_slack_ub=(inf, inf), comfort_slack_cost=(cost, cost))
+    c_lo = np.full((n, h + 1), -np.inf)
+    c_hi = np.full((n, h + 1), np.inf)
+    c_lo[:, :h] = np.maximum(c_lo[:, :h], lo0)
+    c_lo[:, 1:] = np.maximum(c_lo[:, 1:], lo1)
+    c_hi[:, :h] = np.minimum(c_hi[:, :h], hi)
+    c_hi[:, 1:] = np.minimum(c_hi[:, 1:], hi)
+    c_lo, c_hi = c_lo - d0, c_hi - d0
+    weight = np.zeros((n, h + 1))
+    weight[:, :h] += np.isfinite(lo0)
+    weight[:, 1:] += np.isfinite(lo1)
+    w_cost = penalty_comfort * np.maximum(weight, 1.0)
+    if not lay.merged_limits:
+        inf = np.full((n, h + 1), np.inf)
+        return dict(comfort_lo=c_lo, comfort_hi=c_hi, comfort_slack_ub=(inf, inf), comfort_slack_cost=(w_cost, w_cost))
+    l_lo = np.full((n, h + 1), -np.inf)
+    l_hi = np.full((n, h + 1), np.inf)
+    l_lo[:, 1:], l_hi[:, 1:] = limit_lo, limit_hi            # no limit row at the fixed initial state
+    out: dict[str, object] = dict(comfort_lo=np.maximum(c_lo, l_lo), comfort_hi=np.minimum(c_hi, l_hi))
+    with np.errstate(invalid="ignore"):
+        cap_lo = np.where(np.isfinite(c_lo), np.where(np.isfinite(l_lo), np.maximum(c_lo - l_lo, 0.0), np.inf), 0.0)
+        cap_hi = np.where(np.isfinite(c_hi), np.where(np.isfinite(l_hi), np.maximum(l_hi - c_hi, 0.0), np.inf), 0.0)
+    lim_ub = np.where(np.isfinite(l_lo), np.inf, 0.0)
+    comfort_first_lo = np.isfinite(c_lo) & (c_lo >= l_lo)
+    comfort_first_hi = np.isfinite(c_hi) & (c_hi <= l_hi)
+    out["comfort_slack_ub"] = (cap_lo, cap_hi)
+    out["comfort_slack_cost"] = (w_cost, w_cost)
+    out["limit_slack_ub"] = (lim_ub, lim_ub)
+    out["limit_slack_cost"] = (penalty_limits + np.where(comfort_first_lo, w_cost, 0.0),
+                               penalty_limits + np.where(comfort_first_hi, w_cost, 0.0))
+    return out
+
+
+def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
+                 delta_free_k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every column's value at iterate ``it`` in the LP ``x`` (states, coil and fan power, slacks at
+    the violations) and every row's activity: the LP point of the iterate."""
+    c, r = lay.cols, lay.rows
+    col = np.zeros(lay.n_cols)
+    col[c["T"]] = it.t
+    if lay.heater:
+        col[c["H"]] = it.d - delta_free_k          # the heater part of Delta
+        col[c["S"]] = it.s
+    col[c["V"]] = np.clip(it.v, x.v_lo, x.v_hi)
+    col[c["u"]] = np.clip(it.u, x.u_lo, x.u_hi)
+    col[c["m"]] = np.clip(it.mx, x.m_lo, x.m_hi)
+    vbar = x.v_bar_total
+    col[c["qh"]] = np.maximum(0.0, x.g_heat * vbar * (it.u - it.mx))
+    col[c["qc"]] = np.maximum(0.0, x.g_cool * vbar * (it.mx - it.u))
+    if lay.fan_tangent_rows:
+        col[c["pf"]] = x.k_fan * vbar ** 2
+    if lay.fan:
+        col[c["w"]] = np.clip(it.ev.fan_effect_pmv, 0.0, x.fan_ub)
+    entry_col = np.repeat(np.arange(lay.n_cols), np.diff(lp.a_start))
+
+    def activity() -> np.ndarray:
+        return np.bincount(lp.a_index, weights=lp.a_value * col[entry_col], minlength=lay.n_rows)
+
+    act = activity()                              # slacks still 0: the rows' violations give them
+    with np.errstate(invalid="ignore"):
+        short_lo = np.nan_to_num(np.maximum(0.0, lp.row_lower[r["cLo"]] - act[r["cLo"]]), posinf=0.0)
+        short_hi = np.nan_to_num(np.maximum(0.0, act[r["cHi"]] - lp.row_upper[r["cHi"]]), posinf=0.0)
+        if lay.merged_limits:                         # the comfort slack first (up to its cap), then the limit's
+            col[c["scl"]] = np.minimum(short_lo, lp.col_upper[c["scl"]])
+            col[c["sll"]] = short_lo - col[c["scl"]]
+            col[c["sch"]] = np.minimum(short_hi, lp.col_upper[c["sch"]])
+            col[c["slh"]] = short_hi - col[c["sch"]]
+        else:
+            col[c["scl"]], col[c["sch"]] = short_lo, short_hi
+            col[c["sl"]] = np.maximum.reduce([lp.row_lower[r["lLo"]] - act[r["lLo"]],
+                                              act[r["lHi"]] - lp.row_upper[r["lHi"]], np.zeros(r["lLo"].shape)])
+    return col, activity()
+
+
+def _status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+    """HiGHS basis status codes: 0 at lower, 2 at upper, 1 basic (free or strictly between)."""
+    at_lo = np.isfinite(lower) & (np.abs(value - lower) <= tol * np.maximum(1.0, np.abs(lower)))
+    at_hi = np.isfinite(upper) & (np.abs(value - upper) <= tol * np.maximum(1.0, np.abs(upper)))
+    out = np.ones(value.shape, dtype=np.int64)
+    out[at_hi] = 2
+    out[at_lo] = 0
+    return out
+
+
+def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
+                         mp: IntervalMap) -> np.ndarray:
+    """Re-seat u of every hour block without any flow where a flow would be useful (docs/mpc.md §3 step 2).
+
+    Where V = 0 the value of u changes nothing, but it sets the LP's linearisation: the flow's
+    effect on the rooms is rho sigma (u - T) and on the coil power rho sigma |u - m| / eta, both
+    linear in u with the slope at the iterate. An arbitrary u makes every flow look useless (V = 0
+    is a saddle of the bilinear model), so the block's u is moved to the value that makes a flow
+    most useful for what the rooms need at the iterate; the plan's objective is unchanged:
+
+    * rooms below the lower edge of their comfort band (heating): u = u_max;
+    * otherwise (cooling): u = T_ex if the outdoor air is cooler than the rooms (free cooling), else u_min.
+    """
+    vt = np.asarray(v, float).sum(axis=0)
+    nb = sd.new_block.copy()
+    held = not nb[0]
+    nb[0] = True
+    block = np.cumsum(nb) - 1
+    n_blocks = int(block[-1]) + 1
+    flow_in_block = np.zeros(n_blocks, dtype=bool)
+    np.logical_or.at(flow_in_block, block, vt > 1e-9)
+    empty = [b for b in range(n_blocks) if not flow_in_block[b] and not (b == 0 and held)]
+    if not empty:
+        return u
+    u = u.copy()
+    t, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,
+                    sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+    t_low = float(np.mean(pb.t_low_c))
+    for b in empty:
+        ks = np.flatnonzero(block == b)
+        t_room = float(t[:, ks + 1].mean())
+        t_ex = float(sd.t_out_c[ks].mean())
+        if t_room < t_low:
+            val = pb.supply_temp_max_c
+        elif t_ex < t_room:
+            val = t_ex
+        else:
+            val = pb.supply_temp_min_c
+        u[ks] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
+    return u
