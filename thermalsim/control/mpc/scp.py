@@ -107,6 +107,7 @@ class Iterate:
     mx: np.ndarray                     # (H,) best mixed-air temperature for u
     ev: Evaluation
     interval: IntervalMap
+    serial: int = 0                    # identifies the linearisation point (LPs at one iterate share a matrix)
 
     @property
     def merit(self) -> float:
@@ -121,6 +122,7 @@ class LpSolution:
     col: np.ndarray
     row_value: np.ndarray
     row_dual: np.ndarray
+    col_dual: np.ndarray
     simplex_iterations: int
     seconds: float
     numbers: LpNumbers
@@ -142,20 +144,29 @@ class ScpSolver:
         if self.opt.assembly == "pyomo":
             from thermalsim.control.mpc.pyomo_model import PyomoLp
             self._pyomo = PyomoLp(structure, self.layout)
-        self.highs = highspy.Highs()
-        self.highs.setOptionValue("output_flag", False)
-        self.highs.setOptionValue("presolve", "off")
-        # Devex pricing: the dual steepest-edge weights would be recomputed from scratch for every
-        # new LP (every LP here is a new matrix); Devex starts cheaply.
-        self.highs.setOptionValue("simplex_dual_edge_weight_strategy", 1)
-        self.highs.setOptionValue("simplex_iteration_limit", int(self.opt.lp_iteration_limit))
-        # no scaling: the LP is well scaled by construction (K, m^3/s, kWh), and HiGHS would otherwise
-        # rescale every new matrix (~30 % of a warm re-solve here)
-        self.highs.setOptionValue("simplex_scale_strategy", 0)
+        # one HiGHS instance per LP kind, so that each keeps its own model and basis: a trust-region LP
+        # re-solved at the same iterate (after a rejected step) is a bounds-only change there
+        self.highs_by_kind = {kind: self._new_highs() for kind in ("polish", "tr")}
+        self.highs = self.highs_by_kind["tr"]
+        self._loaded: dict[str, tuple[int, HighsLpArrays]] = {}      # kind -> (iterate serial, its LP)
+        self._serial = 0
         self._status_lut = [highspy.HighsBasisStatus(i) for i in range(5)]
         self._continuous = np.zeros(self.layout.n_cols, dtype=np.int32)   # integrality: all continuous
         self.build_s = time.perf_counter() - t0
         self.trace: list | None = None
+
+    def _new_highs(self) -> highspy.Highs:
+        hs = highspy.Highs()
+        hs.setOptionValue("output_flag", False)
+        hs.setOptionValue("presolve", "off")
+        # Devex pricing: the dual steepest-edge weights would be recomputed from scratch for every
+        # new LP (nearly every LP here is a new matrix); Devex starts cheaply.
+        hs.setOptionValue("simplex_dual_edge_weight_strategy", 1)
+        hs.setOptionValue("simplex_iteration_limit", int(self.opt.lp_iteration_limit))
+        # no scaling: the LP is well scaled by construction (K, m^3/s, kWh), and HiGHS would otherwise
+        # rescale every new matrix (~30 % of a warm re-solve here)
+        hs.setOptionValue("simplex_scale_strategy", 0)
+        return hs
 
     def matches(self, problem: MpcProblem) -> bool:
         return self.layout.matches(problem)
@@ -174,7 +185,8 @@ class ScpSolver:
         ev = evaluate(pb, Plan(v, u, s), static=sd, interval=mp)
         t_ret = 0.5 * (ev.t_c[:, :-1] + ev.t_c[:, 1:]).mean(axis=0)
         _, t_mx = best_mixing(pb, u, t_ret, sd.t_out_c)
-        return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=t_mx, ev=ev, interval=mp)
+        self._serial += 1
+        return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=t_mx, ev=ev, interval=mp, serial=self._serial)
 
     def _start(self, pb: MpcProblem, sd: StaticData, warm: Plan | None) -> Iterate:
         if warm is None:
@@ -254,19 +266,27 @@ class ScpSolver:
         return self.layout.assemble(x)
 
     # ------------------------------------------------------------------ LP solve
-    def _solve_lp(self, lp: HighsLpArrays, x: LpNumbers, basis: object | None) -> LpSolution:
-        hs = self.highs
+    def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays | None, x: LpNumbers, basis: object | None) -> LpSolution:
+        """Pass ``lp`` to ``hs`` (or, for ``lp=None``, only the new flow, u and m bounds of ``x``: the
+        rest of the model in ``hs`` is unchanged) and solve it from ``basis`` (None: the basis in ``hs``)."""
         t0 = time.perf_counter()
-        hs.passModel(self.layout.n_cols, self.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset,
-                     lp.col_cost, lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper,
-                     lp.a_start, lp.a_index, lp.a_value, self._continuous)
-        if basis is not None:
-            hs.setBasis(basis)
+        if lp is None:
+            c = self.layout.cols
+            for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
+                idx = c[name].ravel().astype(np.int32)
+                hs.changeColsBounds(idx.size, idx, np.ascontiguousarray(lo, float).ravel(),
+                                    np.ascontiguousarray(hi, float).ravel())
+        else:
+            hs.passModel(self.layout.n_cols, self.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset,
+                         lp.col_cost, lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper,
+                         lp.a_start, lp.a_index, lp.a_value, self._continuous)
+            if basis is not None:
+                hs.setBasis(basis)
         hs.run()
         st = hs.getModelStatus()
         its = int(hs.getInfo().simplex_iteration_count)
         ok = st == highspy.HighsModelStatus.kOptimal
-        if not ok and basis is not None:
+        if not ok:
             # numerical trouble from the start basis: solve once more from the slack basis
             hs.clearSolver()
             hs.run()
@@ -276,10 +296,10 @@ class ScpSolver:
         dt = time.perf_counter() - t0
         if not ok:
             empty = np.zeros(0)
-            return LpSolution(False, str(st), np.inf, empty, empty, empty, its, dt, x)
+            return LpSolution(False, str(st), np.inf, empty, empty, empty, empty, its, dt, x)
         sol = hs.getSolution()
         return LpSolution(True, str(st), float(hs.getInfo().objective_function_value), np.asarray(sol.col_value),
-                          np.asarray(sol.row_value), np.asarray(sol.row_dual), its, dt, x)
+                          np.asarray(sol.row_value), np.asarray(sol.row_dual), np.asarray(sol.col_dual), its, dt, x)
 
     def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
         """An alien start basis from status codes (``_status``); HiGHS completes and repairs it
@@ -322,13 +342,14 @@ class ScpSolver:
         history = [it.merit]
         n_lp = n_simplex = n_skipped = 0
         highs_s = 0.0
-        bases: dict[str, object] = {}                # last basis of each LP kind in this solve
+        bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
         last_basis: object | None = None
         carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
         points: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         status = "max-iter"
         radius = o.radius_init
         last_polish: LpSolution | None = None      # fixed-flow LP whose flows are it.v, if any
+        polish_known = False                         # the final polish cannot gain more than the tolerance
         k_it = 0
 
         def tol() -> float:
@@ -341,29 +362,43 @@ class ScpSolver:
                 return "lp-limit"
             return None
 
-        def run(x: LpNumbers, kind: str) -> LpSolution:
-            """Solve one LP of ``kind`` ("polish": flows fixed, "tr": trust region) from the best start:
-            the last basis of that kind in this solve, else the previous decision's LP of that kind
-            shifted, else the last basis of any kind, else the basis of the iterate's own point."""
+        def run(x: LpNumbers, kind: str, at: Iterate) -> LpSolution:
+            """Solve one LP of ``kind`` ("polish": flows fixed, "tr": trust region) linearised at ``at``,
+            from the best start: the last basis of that kind in this solve, else the previous
+            decision's LP of that kind shifted, else the last basis of any kind, else the basis of the
+            iterate's own point. At the iterate already loaded, only the bounds change."""
             nonlocal n_lp, n_simplex, highs_s, last_basis
-            lp = self.lp_arrays(x)
-            start = bases.get(kind)
-            if start is None and kind in carried:
-                start = self._basis(*carried.pop(kind))
-            if start is None:
-                start = last_basis
-            if start is None and o.warm_basis:
-                col, act = primal_point(self.layout, it, x, lp, sd.delta_free_k)
-                start = self._basis(_status(col, lp.col_lower, lp.col_upper), _status(act, lp.row_lower, lp.row_upper))
+            hs = self.highs_by_kind[kind]
+            loaded = self._loaded.get(kind)
+            if loaded is not None and loaded[0] == at.serial and kind in bases:
+                lp = loaded[1]
+                c = self.layout.cols
+                for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
+                    lp.col_lower[c[name]], lp.col_upper[c[name]] = lo, hi
+                passed = None
+                start = None
+            else:
+                lp = passed = self.lp_arrays(x)
+                start = hs.getBasis() if kind in bases else None
+                if start is None and kind in carried:
+                    start = self._basis(*carried.pop(kind))
+                if start is None:
+                    start = last_basis
+                if start is None and o.warm_basis:
+                    col, act = primal_point(self.layout, it, x, lp, sd.delta_free_k)
+                    start = self._basis(_status(col, lp.col_lower, lp.col_upper), _status(act, lp.row_lower, lp.row_upper))
             c0 = time.process_time()
-            res = self._solve_lp(lp, x, start)
+            res = self._solve_lp(hs, passed, x, start)
+            self._loaded[kind] = (at.serial, lp)
             if self.trace is not None:
-                self.trace.append((n_lp, kind, res.simplex_iterations, time.process_time() - c0, res.status))
+                self.trace.append((n_lp, kind + ("-bounds" if passed is None else ""), res.simplex_iterations,
+                                   time.process_time() - c0, res.status))
             n_lp += 1
             n_simplex += res.simplex_iterations
             highs_s += res.seconds
             if res.ok:
-                last_basis = bases[kind] = self.highs.getBasis()
+                bases[kind] = True
+                last_basis = hs.getBasis()
                 points[kind] = (_status(res.col, lp.col_lower, lp.col_upper),
                                 _status(res.row_value, lp.row_lower, lp.row_upper))
             return res
@@ -371,7 +406,7 @@ class ScpSolver:
         def polish(at: Iterate, bound: float) -> tuple[Iterate, LpSolution | None]:
             """Exact LP for the flows of ``at``; the re-simulated result if it is not worse than ``bound``."""
             x = self.numbers(pb, sd, at, None)
-            res = run(x, "polish")
+            res = run(x, "polish", at)
             if not res.ok:
                 return at, None
             sol = self._read(res)
@@ -401,7 +436,7 @@ class ScpSolver:
                 k_it -= 1
                 break
             x = self.numbers(pb, sd, it, radius)
-            res = run(x, "tr")
+            res = run(x, "tr", it)
             if not res.ok:
                 radius *= 0.25
                 if radius < o.radius_min:
@@ -414,6 +449,11 @@ class ScpSolver:
                 self.trace.append(("pred", predicted, tol(), radius))
             if predicted <= tol():
                 status = "ok"
+                # the final polish could gain at most ``predicted`` if no trust-region bound on u or m
+                # binds here (then this LP's value is <= the polish LP's, docs/mpc.md §3): known
+                polish_known = not _trust_bounds_binding(pb, x, sol, res.col_dual, self.layout)
+                if self.trace is not None:
+                    self.trace.append(("tr-active", int(not polish_known), 0.0, radius))
                 break
             cand = self._iterate(pb, sd, sol["v"], sol["u"], sol["s"])
             cand_polish: LpSolution | None = None
@@ -427,6 +467,8 @@ class ScpSolver:
                     cand, cand_polish = cand2, pol
                     actual = it.merit - cand.merit
                     ratio = actual / predicted
+            if self.trace is not None:
+                self.trace.append(("ratio", ratio, float(np.max(np.abs(sol["v"] - it.v))), radius))
             if ratio >= o.accept_ratio:
                 step = float(np.max(np.abs(sol["v"] - it.v)))
                 it = cand
@@ -442,7 +484,8 @@ class ScpSolver:
                 status = "ok"
                 break
         if o.polish and not status.startswith("solver-error") and status not in (GUARD_STATUS, "lp-limit"):
-            known = last_polish is not None and np.array_equal(self.numbers(pb, sd, it, None).sig, last_polish.numbers.sig)
+            known = polish_known or (last_polish is not None and
+                                     np.array_equal(self.numbers(pb, sd, it, None).sig, last_polish.numbers.sig))
             if known:
                 n_skipped += 1
             elif guard() is None:
@@ -557,6 +600,24 @@ def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
             col[c["sl"]] = np.maximum.reduce([lp.row_lower[r["lLo"]] - act[r["lLo"]],
                                               act[r["lHi"]] - lp.row_upper[r["lHi"]], np.zeros(r["lLo"].shape)])
     return col, activity()
+
+
+def _trust_bounds_binding(pb: MpcProblem, x: LpNumbers, sol: dict[str, np.ndarray], col_dual: np.ndarray,
+                          lay: LpLayout, tol: float = 1e-9) -> bool:
+    """True if a trust-region bound on u or m (not a physical bound) binds at an LP optimum: the
+    column is at that bound with a nonzero reduced cost. Without one, the optimal primal-dual pair
+    stays optimal when the trust region on u and m is removed (LP duality)."""
+    u_phys_lo = np.full(pb.horizon, pb.supply_temp_min_c)
+    u_phys_hi = np.full(pb.horizon, pb.supply_temp_max_c)
+    if pb.u_hold_c is not None:
+        u_phys_lo[0] = u_phys_hi[0] = pb.u_hold_c
+    u, m = sol["u"], sol["m"]
+    du = np.abs(col_dual[lay.cols["u"]]) > tol
+    dm = np.abs(col_dual[lay.cols["m"]]) > tol
+    return bool(np.any(du & (x.u_lo > u_phys_lo + tol) & (u <= x.u_lo + tol))
+                or np.any(du & (x.u_hi < u_phys_hi - tol) & (u >= x.u_hi - tol))
+                or np.any(dm & (x.m_lo > -60.0 + tol) & (m <= x.m_lo + tol))
+                or np.any(dm & (x.m_hi < 60.0 - tol) & (m >= x.m_hi - tol)))
 
 
 def _status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-7) -> np.ndarray:
