@@ -52,7 +52,7 @@ def project_onto_schema(cls: type, values: dict[str, Any]) -> tuple[dict[str, An
         arr = np.asarray([v] if scalar else v, dtype=float)
         clipped = np.clip(arr, -np.inf if lo is None else lo, np.inf if hi is None else hi)
         for i in np.flatnonzero(np.abs(clipped - arr) > PROJECTION_REPORT_TOL):
-            moved.append(f"{f.name}{'' if scalar else f'[{i}]'} {arr[i]!r}->{clipped[i]!r}")
+            moved.append(f"{f.name}{'' if scalar else f'[{i}]'} {float(arr[i])!r}->{float(clipped[i])!r}")
         out[f.name] = float(clipped[0]) if scalar else tuple(float(x) for x in clipped)
     return out, moved
 

@@ -1,21 +1,17 @@
-"""Shared fixtures of the MPC tests: recorded instances (tests/mpc/instances, see make_instances.py)."""
+"""Shared fixtures of the MPC tests: recorded instances (tests/mpc/instances), read with the
+benchmark harness (benchmarks/mpc_harness, not part of the installed package)."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from thermalsim.control.mpc.problem import MpcProblem, Plan
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
-INSTANCE_DIR = Path(__file__).parent / "instances"
+from mpc_harness import INSTANCE_DIR, load_instance  # noqa: E402,F401
 
-
-def load_instance(name: str) -> tuple[MpcProblem, Plan | None]:
-    pb = MpcProblem.load(INSTANCE_DIR / f"{name}.json")
-    wp = pb.meta.get("warm_plan")
-    warm = None if wp is None else Plan(np.array(wp["flow_m3_s"]), np.array(wp["supply_temp_c"]), np.array(wp["heater_duty"]))
-    return pb, warm
+__all__ = ["INSTANCE_DIR", "load_instance"]
 
 
 @pytest.fixture(scope="session")

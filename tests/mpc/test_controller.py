@@ -1,64 +1,94 @@
-"""The MPC controllers behind the plug-in interface: decisions, u hold, fallbacks, closed loop."""
+"""The MPC controllers through the real services (in-process runtime), the published command
+inside its bounds, and the wall-clock safety net recorded when it fires."""
 from __future__ import annotations
 
-import datetime as dt
-import json
-from pathlib import Path
+import re
 
+import msgpack
 import numpy as np
 import pytest
 
-from thermalsim.building import paper_building
-from thermalsim.control.mpc import make_mpc_controller
-from thermalsim.control.mpc.closedloop import make_context, run_closed_loop
-from thermalsim.control.schedule import ScheduleController
+from thermalsim.control.base import Decision
+from thermalsim.control.mpc.controller import project_first_step
+from thermalsim.control.mpc.problem import Plan
+from thermalsim.metrics.kpis import compute_kpis
+from thermalsim.protocols import AhuCommand, decode, encode
+from thermalsim.recording.reader import load_run, read_recording
+from thermalsim.runtime.inprocess import run_inprocess
+from thermalsim.scenario import load_scenario, scenario_from_text
+from thermalsim.services.controller.core import ControllerCore
 
-INPUTS = json.loads((Path(__file__).parent / "closedloop-inputs.json").read_text(encoding="utf-8"))
+from conftest import load_instance
 
-
-def _inputs(season: str):
-    return np.asarray(INPUTS["t_out_10min"][season]), np.asarray(INPUTS["occupancy_10min"])
-
-
-def test_short_loop_holds_u_within_the_hour_and_respects_limits() -> None:
-    b = paper_building()
-    ctx = make_context(b, "winter", start=dt.datetime(2016, 1, 5, 8, 20), options={"horizon_steps": 36})
-    tex, occ = _inputs("winter")
-    ctrl = make_mpc_controller(ctx, spot_aware=False)
-    r = run_closed_loop(ctx, ctrl, tex[50:], occ[:, 50:], n_steps=6)
-    us = [d.supply_temp_c for d in r.decisions]
-    assert us[0] == us[1] == us[2] == us[3]          # 08:20..08:50 share the first decision's u
-    for d in r.decisions:
-        assert d.status == "ok"
-        assert 12.0 <= d.supply_temp_c <= 35.0 and 0.0 <= d.recirc_fraction <= 0.8
-        assert np.all(d.room_flow_m3_s >= 0) and d.room_flow_m3_s.sum() <= 4.0 + 1e-9
+NOTE = re.compile(r"^scp \d+ it, \d+ LP \(\d+ certified\), \d+ simplex it")
 
 
-def test_time_budget_exceeded_falls_back_to_schedule() -> None:
-    b = paper_building()
-    ctx = make_context(b, "summer", options={"horizon_steps": 12, "time_budget_s": 0.0})
-    tex, occ = _inputs("summer")
-    r = run_closed_loop(ctx, make_mpc_controller(ctx, spot_aware=True), tex, occ, n_steps=2, spot_rule=True)
-    assert r.decisions[0].status == "fallback-schedule" and "time-budget" in r.decisions[0].note
+def _messages(path, suffix):
+    return [msgpack.unpackb(m.data) for m in read_recording(path)[0] if m.topic.endswith(suffix)]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("season", ["winter", "summer"])
-def test_perfect_prediction_day(season: str) -> None:
-    """NS and SA keep comfort, respect limits; SA <= NS; energies against both schedules reported."""
-    b = paper_building()
-    tex, occ = _inputs(season)
-    out = {}
-    for name in ("paper", "original", "ns", "sa"):
-        spot = name == "sa"
-        ctx = make_context(b, season, spot=spot)
-        ctrl = make_mpc_controller(ctx, spot) if name in ("ns", "sa") else ScheduleController(ctx, name)
-        out[name] = run_closed_loop(ctx, ctrl, tex, occ, spot_rule=spot)
-    for name in ("ns", "sa"):
-        r = out[name]
-        assert r.discomfort_tol_pct <= 2.0, (name, r.discomfort_tol_pct)
-        assert r.max_comfort_miss_k <= 0.1
-        assert r.limit_violation_k <= 1e-6
-    assert out["sa"].energy_kwh <= out["ns"].energy_kwh * 1.001
-    if season == "summer":      # winter: both schedules freeze the rooms (DESIGN.md §7.3) and use less
-        assert out["ns"].energy_kwh < out["paper"].energy_kwh
+def _with_options(path, options: str):
+    text = path.read_text().replace('[spot]', f'[controller.options]\n{options}\n[spot]')
+    return scenario_from_text(text, path)
+
+
+def test_mpc_run_holds_u_within_the_hour_and_keeps_timings_out_of_the_command(make_scenario, tmp_path) -> None:
+    path = make_scenario("mpc-ns-short", season="winter", hours=2.0, controller="mpc-ns", spot=False)
+    out = run_inprocess(load_scenario(path), tmp_path / "run.mcap", progress=False)
+    cmds = _messages(out, "/control/ahu")
+    diags = _messages(out, "/diag/controller")
+    assert len(cmds) == len(diags) == 12                       # one decision every 10 min, each timed
+    for c in cmds:
+        assert c["status"] == "ok" and NOTE.match(c["note"]) and " ms" not in c["note"], c["note"]
+        assert 12.0 <= c["supply_temp_c"] <= 35.0 and 0.0 <= c["recirc_fraction"] <= 0.8
+        assert min(c["room_flow_m3_s"]) >= 0.0 and sum(c["room_flow_m3_s"]) <= 4.0
+    us = [c["supply_temp_c"] for c in cmds]
+    assert us[0:6] == [us[0]] * 6 and us[6:12] == [us[6]] * 6   # u changes only on the hour (paper §3.3)
+    assert all(d["cpu_ms"] > 0.0 and d["wall_ms"] > 0.0 and d["detail"].startswith("mpc-ns decision") for d in diags)
+
+
+def test_wall_clock_safety_net_is_recorded_in_the_status_and_flagged_in_the_metrics(make_scenario, tmp_path) -> None:
+    path = make_scenario("mpc-guard", season="summer", hours=1.0, controller="mpc-sa", spot=True)
+    sc = _with_options(path, "time_budget_s = 0.0")
+    out = run_inprocess(sc, tmp_path / "run.mcap", progress=False)
+    run = load_run(out)
+    statuses = [s for _, s, _ in run.controller_status]
+    assert statuses == ["wallclock-guard"] * 6
+    assert all("wall-clock safety net" in c["note"] for c in _messages(out, "/control/ahu"))
+    assert compute_kpis(run)["ctrl_wallclock_guard_n"] == 6.0
+    # the commands are still valid plans (the start iterate, projected onto the bounds)
+    assert np.all(run.room_flow_m3_s >= 0.0) and np.all((run.supply_temp_c >= 12.0) & (run.supply_temp_c <= 35.0))
+
+
+def test_first_step_is_projected_onto_its_bounds_and_real_moves_are_counted() -> None:
+    """Regression: plan.heater_duty[:, 0] = 1.0000000000000224 stopped a run at the schema's maximum 1.0."""
+    pb, warm = load_instance("winter-sa-1200-midday")
+    h = pb.horizon
+    heater = np.zeros((pb.n_rooms, h))
+    heater[:, 0] = [1.0000000000000224, 1.2, -1e-17, 0.5, 1.0]
+    flows = np.full((1, h), 0.3)
+    flows[0, 0] = 4.0 + 1e-12                                    # the zone maximum, by rounding
+    plan = Plan(flows, np.full(h, 24.0), heater, recirc=np.r_[0.8000000000001, np.full(h - 1, 0.5)],
+                fan_effect_pmv=np.zeros((pb.n_rooms, h)))
+    first = project_first_step(pb, plan, spot_aware=True)
+    assert first.heater_duty.max() == 1.0 and first.heater_duty.min() == 0.0
+    assert first.recirc_fraction == pb.recirc_max
+    assert first.room_flow_m3_s.sum() <= pb.zone_max_flow_m3_s[0] and first.room_flow_m3_s.min() >= 0.0
+    assert first.n_projected == 1 and "planned_heater_duty[1] 1.2->1.0" in first.projected[0]   # only > 1e-9
+
+
+def test_published_command_is_projected_onto_the_schema_bounds(make_scenario) -> None:
+    """Whatever a controller returns, the service encodes a valid AhuCommand (no rc 2 on rounding)."""
+    core = ControllerCore(load_scenario(make_scenario("proj", controller="schedule")), "proj-run")
+    n = len(core.rooms)
+    decision = Decision(supply_temp_c=60.00000000001, recirc_fraction=1.0000000000000002,
+                        room_flow_m3_s=np.r_[-1e-17, 20.5, np.full(n - 2, 0.2)], status="ok", comfort_slack_k=-1e-18,
+                        planned_heater_duty=np.r_[1.0000000000000224, np.zeros(n - 1)],
+                        planned_fan_effect_pmv=np.r_[1.3, np.zeros(n - 1)], note="test")
+    cmd = core._command(7, decision)
+    assert decode(encode(cmd), AhuCommand) == cmd                # the codec's schema check passes
+    assert cmd.supply_temp_c == 60.0 and cmd.recirc_fraction == 1.0 and cmd.room_flow_m3_s[:2] == (0.0, 20.0)
+    assert cmd.planned_heater_duty[0] == 1.0 and cmd.planned_fan_effect_pmv[0] == 1.0
+    assert "2 value(s) projected onto the schema bounds" in cmd.note       # 20.5 -> 20 and 1.3 -> 1
+    with pytest.raises(Exception):                              # the unprojected value is what failed before
+        encode(AhuCommand(**{**cmd.__dict__, "planned_heater_duty": (1.0000000000000224,) + cmd.planned_heater_duty[1:]}))

@@ -6,7 +6,7 @@ import pytest
 
 from thermalsim.control.mpc.dynamics import RoomModelParams, interval_map
 from thermalsim.control.mpc.problem import room_flows
-from thermalsim.control.mpc.scp import ScpMpcSolver
+from thermalsim.control.mpc.scp import ScpSolver
 from thermalsim.physics import PAPER_PARAMS as P
 from thermalsim.physics import RoomState, single_region_step, two_region_step
 
@@ -43,7 +43,7 @@ def test_composed_map_equals_20_plant_steps(seed: int) -> None:
 def test_first_hour_of_plan_matches_plant(winter_midday) -> None:
     """Under perfect prediction the plan's first hour equals the plant within 0.01 K (brief: a few 0.01 K)."""
     pb, warm = winter_midday
-    res = ScpMpcSolver(pb).solve(pb, warm)
+    res = ScpSolver(pb).solve(pb, warm)
     plan, ev = res.plan, res.evaluation
     v = room_flows(pb, plan.flow_m3_s)
     st = RoomState(np.asarray(pb.t0_c), np.asarray(pb.delta0_k), np.asarray(pb.t0_c))

@@ -157,7 +157,7 @@ def project_first_step(pb: MpcProblem, plan: Plan, *, spot_aware: bool) -> First
         x = np.asarray(x, dtype=float)
         y = np.clip(x, lo, hi)
         for i in np.flatnonzero(np.abs(y - x) > PROJECTION_REPORT_TOL):
-            moved.append(f"{name}[{i}] {x.flat[i]!r}->{y.flat[i]!r}")
+            moved.append(f"{name}[{i}] {float(x.flat[i])!r}->{float(y.flat[i])!r}")
         return y
 
     u = float(pb.u_hold_c) if pb.u_hold_c is not None else float(plan.supply_temp_c[0])

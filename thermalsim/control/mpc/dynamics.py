@@ -1,6 +1,6 @@
 """The MPC's 10-minute prediction model, composed exactly from the plant's 30-s Euler steps.
 
-DESIGN.md §7 pitfall 2: the plant integrates the energy-conserving two-region ODEs (docs/physics.md)
+docs/mpc.md §1: the plant integrates the energy-conserving two-region ODEs (docs/physics.md)
 with forward Euler at tau = 30 s; an MPC that takes one 600-s Euler step instead over-predicts the
 occupied-region rise. This module composes the N = 20 substeps of one decision interval exactly.
 

@@ -54,7 +54,7 @@ class ScpOptions:
     max_iter: int = 40                 # SCP iterations (trust-region LPs) per solve
     max_lps: int = 100                 # LPs per solve, all kinds
     lp_iteration_limit: int = 20000    # simplex iterations per LP (HiGHS simplex_iteration_limit)
-    radius_init: float = 0.25          # trust radius on V [m^3/s]; u and m get radius * u_scale
+    radius_init: float = 0.125         # trust radius on V [m^3/s]; u and m get radius * u_scale (docs/mpc.md §3)
     radius_min: float = 1e-4
     radius_max: float = 4.0
     u_scale_k_per_m3_s: float = 20.0   # K of u / m per m^3/s of trust radius

@@ -1,6 +1,6 @@
 """Write tests/mpc/ipopt_reference.json: best-of-starts IPOPT objective for every instance file.
 
-Usage: python tests/mpc/make_ipopt_reference.py   (about 1-2 min per instance on this machine)
+Usage: python benchmarks/mpc_harness/make_ipopt_reference.py   (about 1-2 min per instance on this machine)
 """
 from __future__ import annotations
 
@@ -9,13 +9,12 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from conftest import INSTANCE_DIR, load_instance  # noqa: E402
+from mpc_harness import INSTANCE_DIR, IPOPT_REFERENCE, load_instance  # noqa: E402
+from mpc_harness.reference import best_of_starts  # noqa: E402
 
-from thermalsim.control.mpc.reference import best_of_starts  # noqa: E402
-
-OUT = Path(__file__).parent / "ipopt_reference.json"
+OUT = IPOPT_REFERENCE
 
 
 def main() -> None:

@@ -1,6 +1,6 @@
 """Reference solution of the same MPC problem with IPOPT (CasADi), for tests and benchmarks only.
 
-The NLP is ``problem.py``'s problem written directly (DESIGN.md §7 pitfall 4: it is nonconvex,
+The NLP is ``problem.py``'s problem written directly (docs/mpc.md §4: it is nonconvex,
 so compare against the best of several starts):
 
     min  sum_k dt_h [ rho sigma V_k (u_k - T_cu,k)/eta_h + rho sigma V_k (T_mx,k - T_cu,k)/eta_c
