@@ -1,130 +1,188 @@
-"""Wall time per MPC step: HiGHS SCP (this implementation) vs the same problem in do-mpc; room scaling.
+"""Time per MPC decision: the LP solver (default) against the previous solver and do-mpc, on the
+same instances; room scaling.
 
-Usage:  python benchmarks/bench_mpc.py [--instances DIR] [--no-dompc] [--max-instances N]
-                                       [--rooms 5 20 50] [--dompc-rooms 5 20]
+Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-previous]
+                                       [--max-instances N] [--rooms 5 20 50] [--scaling-instances 10]
 
-* Instance set: the recorded instances (tests/mpc/instances/*.json), each solved the way the
-  controller solves it in closed loop: warm-started from the previous plan shifted
-  (meta["warm_plan"]); instances without one (the first decision of a day) start cold.
-* do-mpc: ``thermalsim.control.mpc.dompc.DoMpcReference`` - do_mpc.model.Model("discrete") with
-  the composed 10-min map, do_mpc.controller.MPC(n_horizon=H, t_step=600) with the same bounds,
-  soft constraints and penalties; IPOPT (MUMPS, adaptive mu, tol 1e-8) started from the same plan.
-  Both plans are scored by the same evaluator (problem.evaluate on the true model).
-* Scaling: synthetic buildings of 5, 20, 50 rooms (zones of 5 equal-split rooms, the recorded
-  winter-midday inputs tiled), cold solve and a warm re-solve of the shifted own plan.
+* Instances: each DIR holds recorded decisions (problem + the warm start the controller used,
+  the previous plan shifted, in meta["warm_plan"]); default: the 40 recorded instances of
+  tests/mpc/instances. Closed-loop decision sets are recorded with
+  ``benchmarks/mpc_harness/make_instances.py`` (real in-process runs). Instances without a warm
+  start (the first decision of a day) start cold. A decision is ``solve(problem, warm)`` on a
+  solver already built for the structure (build time reported apart); the LP solver gets no
+  basis from outside (the previous decision's LP is not in the instance file), so its first LP
+  starts from the warm plan's own point.
+* Per decision: CPU (process time, HiGHS included) and wall time, LPs and simplex iterations.
+  The machine may be shared: CPU is the primary figure.
+* Previous solver: ``scp_solver = "legacy"`` (Pyomo persistent model, in-place coefficient
+  updates), same instance, same warm start.
+* do-mpc: ``mpc_harness.dompc.DoMpcReference`` (CasADi + IPOPT, the same problem; nominal comfort
+  only). All plans are scored by the same evaluator (problem.evaluate on the true model).
+* Scaling: the first --scaling-instances instances tiled to 5, 20, 50 rooms (zones of 5
+  equal-split rooms), each solved from its own tiled warm start.
 """
 from __future__ import annotations
 
 import argparse
-import copy
-import glob
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from thermalsim.control.mpc.controller import shift_plan
-from thermalsim.control.mpc.problem import MpcProblem, Plan
-from thermalsim.control.mpc.scp import ScpMpcSolver
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from mpc_harness import INSTANCE_DIR, load_instance, tiled  # noqa: E402
+
+from thermalsim.control.mpc.scp import ScpSolver  # noqa: E402
+from thermalsim.control.mpc.scp_legacy import ScpMpcSolver  # noqa: E402
 
 
-def load(path: str) -> tuple[MpcProblem, Plan | None]:
-    pb = MpcProblem.load(path)
-    wp = pb.meta.get("warm_plan")
-    warm = None if wp is None else Plan(np.array(wp["flow_m3_s"]), np.array(wp["supply_temp_c"]), np.array(wp["heater_duty"]))
-    return pb, warm
+class Timed:
+    """CPU and wall seconds of a block."""
+
+    def __enter__(self) -> "Timed":
+        self.c0, self.w0 = time.process_time(), time.perf_counter()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.cpu, self.wall = time.process_time() - self.c0, time.perf_counter() - self.w0
 
 
-def tiled(pb: MpcProblem, n_rooms: int) -> MpcProblem:
-    """A copy of ``pb`` with ``n_rooms`` rooms in zones of len(pb rooms) equal-split rooms."""
-    base = pb.n_rooms
-    reps = -(-n_rooms // base)
-    q = copy.deepcopy(pb)
-    idx = [i % base for i in range(n_rooms)]
-    q.room_params = {k: [v[i] for i in idx] for k, v in pb.room_params.items()}
-    for name in ("t_low_c", "t_high_c", "t0_c", "delta0_k"):
-        setattr(q, name, [getattr(pb, name)[i] for i in idx])
-    q.occupancy = [pb.occupancy[i] for i in idx]
-    q.channel_rooms = [list(range(z * base, min((z + 1) * base, n_rooms))) for z in range(reps)]
-    q.zone_channels = [[z] for z in range(reps)]
-    q.zone_min_flow_occupied_m3_s = [pb.zone_min_flow_occupied_m3_s[0]] * reps
-    q.zone_max_flow_m3_s = [pb.zone_max_flow_m3_s[0]] * reps
-    q.meta = {}
-    q.validate()
-    return q
+class SolverPool:
+    """One solver per problem structure (as a run has one per structure)."""
+
+    def __init__(self, make):
+        self.make, self.solvers, self.build_s = make, [], 0.0
+
+    def get(self, pb):
+        for s in self.solvers:
+            if s.matches(pb):
+                return s
+        with Timed() as t:
+            s = self.make(pb)
+        self.build_s += t.wall
+        self.solvers.append(s)
+        return s
 
 
-def pct(x: list[float], p: float) -> float:
-    return float(np.percentile(np.asarray(x), p))
+def stats(x: list[float]) -> str:
+    a = np.asarray(x) * 1e3
+    return f"median {np.median(a):8.1f} ms  p95 {np.percentile(a, 95):8.1f} ms"
+
+
+def run_set(files: list[Path], previous: bool, dompc: bool) -> None:
+    new_pool = SolverPool(ScpSolver)
+    old_pool = SolverPool(ScpMpcSolver)
+    dm_pool = SolverPool(lambda pb: __import__("mpc_harness.dompc", fromlist=["DoMpcReference"]).DoMpcReference(pb))
+    rows = []
+    print(f"{'instance':40s} {'new CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J new':>9s}"
+          + (f" {'old CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J old':>9s}" if previous else "")
+          + (f" {'do-mpc':>8s} {'J do-mpc':>9s}" if dompc else ""))
+    for f in files:
+        pb, warm = load_instance(f)
+        s = new_pool.get(pb)
+        with Timed() as t:
+            r = s.solve(pb, warm)
+        row = dict(name=pb.name, cpu=t.cpu, wall=t.wall, lps=r.lp_solves, simplex=r.simplex_iterations,
+                   J=r.evaluation.objective, status=r.status)
+        line = f"{pb.name[:40]:40s} {t.cpu * 1e3:8.1f} {t.wall * 1e3:7.1f} {r.lp_solves:3d} {r.simplex_iterations:5d} {row['J']:9.3f}"
+        if previous:
+            so = old_pool.get(pb)
+            if not getattr(so, "_static_done", False):
+                so.solve(pb, warm)                    # its first call syncs static data once per run
+            with Timed() as t:
+                ro = so.solve(pb, warm)
+            row.update(old_cpu=t.cpu, old_wall=t.wall, old_lps=ro.lp_solves, old_simplex=ro.simplex_iterations,
+                       old_J=ro.evaluation.objective)
+            line += f" {t.cpu * 1e3:8.1f} {t.wall * 1e3:7.1f} {ro.lp_solves:3d} {ro.simplex_iterations:5d} {row['old_J']:9.3f}"
+        if dompc:
+            if pb.occupant_heat_comfort != "nominal":
+                line += "  (do-mpc: nominal comfort only)"
+            else:
+                from mpc_harness.reference import standard_starts
+                d = dm_pool.get(pb)
+                with Timed() as t:
+                    rd = d.solve(pb, warm if warm is not None else standard_starts(pb)["cold"])
+                row.update(dm_cpu=t.cpu, dm_wall=t.wall, dm_J=rd.objective)
+                line += f" {t.cpu * 1e3:8.1f} {rd.objective:9.3f}" + ("" if rd.success else " (not converged)")
+        rows.append(row)
+        print(line, flush=True)
+    print(f"\n{len(rows)} decisions; solver build (once per structure): new {new_pool.build_s:.2f} s"
+          + (f", previous {old_pool.build_s:.2f} s" if previous else "") + (f", do-mpc {dm_pool.build_s:.1f} s" if dompc else ""))
+    print(f"  new (LP solver):     CPU {stats([r['cpu'] for r in rows])} | wall {stats([r['wall'] for r in rows])}"
+          f" | LPs {np.mean([r['lps'] for r in rows]):5.2f}/decision, simplex it {np.mean([r['simplex'] for r in rows]):6.0f}/decision")
+    if previous:
+        print(f"  previous (legacy):   CPU {stats([r['old_cpu'] for r in rows])} | wall {stats([r['old_wall'] for r in rows])}"
+              f" | LPs {np.mean([r['old_lps'] for r in rows]):5.2f}/decision, simplex it {np.mean([r['old_simplex'] for r in rows]):6.0f}/decision")
+        ratio = np.median([r["old_cpu"] for r in rows]) / np.median([r["cpu"] for r in rows])
+        dj = np.array([(r["J"] - r["old_J"]) / max(abs(r["old_J"]), 1e-3) for r in rows])
+        print(f"  previous / new: median CPU {ratio:.1f}x; objective new vs previous: median {100 * np.median(dj):+.3f} %, "
+              f"worst {100 * dj.max():+.2f} %, best {100 * dj.min():+.2f} %")
+    dm = [r for r in rows if "dm_cpu" in r]
+    if dm:
+        print(f"  do-mpc (IPOPT):      CPU {stats([r['dm_cpu'] for r in dm])} | wall {stats([r['dm_wall'] for r in dm])}")
+        dj = np.array([(r["J"] - r["dm_J"]) / max(abs(r["dm_J"]), 1e-3) for r in dm])
+        print(f"  do-mpc / new: median CPU {np.median([r['dm_cpu'] for r in dm]) / np.median([r['cpu'] for r in dm]):.0f}x; "
+              f"objective new within +-1 % of do-mpc on {int(np.sum(np.abs(dj) <= 0.01))}/{len(dm)}, better by > 1 % on "
+              f"{int(np.sum(dj < -0.01))}, worse by > 1 % on {int(np.sum(dj > 0.01))}")
+
+
+def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int) -> None:
+    warm_files = [f for f in files if load_instance(f)[1] is not None]
+    files = warm_files[::max(1, len(warm_files) // max(count, 1))][:count]
+    print(f"\nscaling ({len(files)} instances tiled; zones of 5 equal-split rooms; warm from each instance's tiled "
+          "warm start)")
+    for n in rooms:
+        probs = []
+        for f in files:
+            pb, warm = load_instance(f)
+            if warm is None:
+                continue
+            reps = -(-n // pb.n_rooms)
+            q = tiled(pb, n)
+            idx = [i % pb.n_rooms for i in range(n)]
+            wq = type(warm)(np.tile(warm.flow_m3_s, (reps, 1))[:len(q.channel_rooms)], warm.supply_temp_c,
+                            np.asarray(warm.heater_duty)[idx])
+            probs.append((q, wq))
+        for label, make in (("new", ScpSolver), ("previous", ScpMpcSolver)) if previous and n <= 20 else (("new", ScpSolver),):
+            pool = SolverPool(make)
+            for q, _ in probs:
+                pool.get(q)
+            cpu, wall, statuses = [], [], []
+            for q, wq in probs:
+                s = pool.get(q)
+                with Timed() as t:
+                    r = s.solve(q, wq)
+                cpu.append(t.cpu)
+                wall.append(t.wall)
+                statuses.append(r.status)
+            hits = sum(st in ("wallclock-guard", "time-budget") for st in statuses)
+            print(f"  {n:3d} rooms {label:9s}: build {pool.build_s:6.2f} s | CPU {stats(cpu)} | wall {stats(wall)} | "
+                  f"wall-clock guard hits {hits}/{len(probs)}", flush=True)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--instances", default=str(Path(__file__).resolve().parents[1] / "tests" / "mpc" / "instances"))
+    ap.add_argument("--instances", nargs="*", default=[str(INSTANCE_DIR)])
     ap.add_argument("--no-dompc", action="store_true")
+    ap.add_argument("--no-previous", action="store_true")
     ap.add_argument("--max-instances", type=int, default=0, help="0 = all")
     ap.add_argument("--rooms", type=int, nargs="*", default=[5, 20, 50])
-    ap.add_argument("--dompc-rooms", type=int, nargs="*", default=[5, 20])
+    ap.add_argument("--scaling-instances", type=int, default=10)
     args = ap.parse_args()
-    files = sorted(glob.glob(str(Path(args.instances) / "*.json")))
-    if args.max_instances:
-        files = files[::max(1, len(files) // args.max_instances)][:args.max_instances]
-    solver: ScpMpcSolver | None = None
-    dm = None
-    t_h, t_d, agree = [], [], []
-    print(f"{'instance':36s} {'HiGHS ms':>9s} {'it':>3s} {'J_HiGHS':>10s} {'do-mpc ms':>10s} {'J_do-mpc':>10s} {'diff %':>7s}")
-    for f in files:
-        pb, warm = load(f)
-        if solver is None or not solver.matches(pb):
-            solver = ScpMpcSolver(pb)
-            solver.solve(pb, warm)           # first call syncs the static data (once per run)
-        r = solver.solve(pb, warm)
-        t_h.append(r.wall_s)
-        line = f"{pb.name:36s} {r.wall_s * 1e3:9.1f} {r.iterations:3d} {r.evaluation.objective:10.3f}"
-        if not args.no_dompc:
-            from thermalsim.control.mpc.dompc import DoMpcReference
-            from thermalsim.control.mpc.reference import standard_starts
-            if dm is None:
-                t0 = time.perf_counter()
-                dm = DoMpcReference(pb)
-                print(f"(do-mpc model + MPC setup: {time.perf_counter() - t0:.1f} s, once)", flush=True)
-            start = warm if warm is not None else standard_starts(pb)["cold"]
-            rd = dm.solve(pb, start)
-            t_d.append(rd.wall_s)
-            j_h, j_d = r.evaluation.objective, rd.objective
-            diff = (j_h - j_d) / abs(j_d) if abs(j_d) > 1e-3 else 0.0
-            agree.append(diff)
-            line += f" {rd.wall_s * 1e3:10.1f} {j_d:10.3f} {100 * diff:+7.2f}" + ("" if rd.success else "  (do-mpc: not converged)")
-        print(line, flush=True)
-    print(f"\nHiGHS SCP per step: median {np.median(t_h) * 1e3:.1f} ms, p95 {pct(t_h, 95) * 1e3:.1f} ms over {len(t_h)} instances")
-    if t_d:
-        print(f"do-mpc (CasADi + IPOPT) per step: median {np.median(t_d) * 1e3:.1f} ms, p95 {pct(t_d, 95) * 1e3:.1f} ms")
-        print(f"ratio do-mpc / HiGHS: median {np.median(t_d) / np.median(t_h):.1f}x, p95 {pct(t_d, 95) / pct(t_h, 95):.1f}x, "
-              f"per instance median {np.median(np.asarray(t_d) / np.asarray(t_h)):.1f}x")
-        a = np.asarray(agree)
-        print(f"objective: HiGHS within +-1 % of do-mpc on {int(np.sum(np.abs(a) <= 0.01))}/{a.size} instances, "
-              f"HiGHS better by > 1 % on {int(np.sum(a < -0.01))}, worse by > 1 % on {int(np.sum(a > 0.01))}; "
-              f"median diff {100 * np.median(a):+.2f} %")
-    base, warm = load(str(Path(args.instances) / "winter-ns-1200-midday.json"))
-    print("\nscaling (winter midday inputs tiled; zones of 5 equal-split rooms)")
-    for n in args.rooms:
-        pb = tiled(base, n)
-        t0 = time.perf_counter()
-        s = ScpMpcSolver(pb)
-        build = time.perf_counter() - t0
-        rc = s.solve(pb, None)
-        rw = s.solve(pb, shift_plan(rc.plan))
-        line = (f"  {n:3d} rooms: HiGHS build {build:6.2f} s, cold {rc.wall_s:6.2f} s ({rc.iterations} it, {rc.status}), "
-                f"warm {rw.wall_s * 1e3:7.1f} ms ({rw.iterations} it, {rw.status}), J = {rw.evaluation.objective:.2f} kWh")
-        if not args.no_dompc and n in args.dompc_rooms:
-            from thermalsim.control.mpc.dompc import DoMpcReference
-            t0 = time.perf_counter()
-            d = DoMpcReference(pb)
-            dbuild = time.perf_counter() - t0
-            rdw = d.solve(pb, shift_plan(rc.plan))
-            line += (f" | do-mpc setup {dbuild:6.1f} s, warm {rdw.wall_s * 1e3:8.1f} ms, J = {rdw.objective:.2f} kWh, "
-                     f"ratio {rdw.wall_s / rw.wall_s:.1f}x")
-        print(line, flush=True)
+    import os
+    print(f"machine load at start: {os.getloadavg()[0]:.1f} (2 cores; may be shared: CPU time is the primary figure)")
+    files: list[Path] = []
+    for d in args.instances:
+        group = sorted(Path(d).glob("*.json"))
+        if args.max_instances:
+            group = group[::max(1, len(group) // args.max_instances)][:args.max_instances]
+        print(f"\n== {d}: {len(group)} instances")
+        run_set(group, previous=not args.no_previous, dompc=not args.no_dompc)
+        files += group
+    if args.rooms:
+        run_scaling(files, args.rooms, previous=not args.no_previous, count=args.scaling_instances)
 
 
 if __name__ == "__main__":

@@ -264,7 +264,7 @@ class MpcController:
             note = (f"scp {res.iterations} it, {res.lp_solves} LP ({res.lps_skipped} certified), "
                     f"{res.simplex_iterations} simplex it")
         else:
-            note = f"legacy scp {res.iterations} it, {res.qp_solves} LP"
+            note = f"legacy scp {res.iterations} it, {res.lp_solves} LP, {res.simplex_iterations} simplex it"
         if res.status in (WALLCLOCK_GUARD_STATUS, "time-budget"):
             return note + " (stopped by the wall-clock safety net: this result depends on the machine)"
         return note if res.status == "ok" else f"{note} ({res.status})"

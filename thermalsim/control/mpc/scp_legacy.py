@@ -99,6 +99,8 @@ class ScpResult:
     wall_s: float
     highs_s: float
     history: list[float] = field(default_factory=list)
+    lp_solves: int = 0                 # every LP, the start polish included
+    simplex_iterations: int = 0
 
 
 class ScpMpcSolver:
@@ -586,12 +588,15 @@ class ScpMpcSolver:
         t0 = time.perf_counter()
         self.highs.run()
         st = self.highs.getModelStatus()
+        self.lp_count += 1
+        self.simplex_count += int(self.highs.getInfo().simplex_iteration_count)
         dt = time.perf_counter() - t0
         ok = st == highspy.HighsModelStatus.kOptimal
         if not ok:
             # numerical trouble after many in-place updates: drop the basis and re-solve once
             self.highs.clearSolver()
             self.highs.run()
+            self.simplex_count += int(self.highs.getInfo().simplex_iteration_count)
             st = self.highs.getModelStatus()
             ok = st == highspy.HighsModelStatus.kOptimal
             dt = time.perf_counter() - t0
@@ -628,6 +633,7 @@ class ScpMpcSolver:
         t_start = time.perf_counter()
         o = self.opt
         highs_s = 0.0
+        self.lp_count = self.simplex_count = 0
         if not getattr(self, "_static_done", False) or self.opt.update == "pyomo":
             self._sync_static_pyomo(pb)
             self._static_done = True
@@ -709,5 +715,6 @@ class ScpMpcSolver:
             n_qp += 1
             history.append(merit)
         plan = Plan(it["V"], it["u"], it["S"], recirc=it["ev"].recirc, fan_effect_pmv=it["ev"].fan_effect_pmv)
-        return ScpResult(plan=plan, evaluation=it["ev"], status=status, iterations=k_it, qp_solves=n_qp,
+        return ScpResult(lp_solves=self.lp_count, simplex_iterations=self.simplex_count,
+                         plan=plan, evaluation=it["ev"], status=status, iterations=k_it, qp_solves=n_qp,
                          wall_s=time.perf_counter() - t_start, highs_s=highs_s, history=history)
