@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -57,7 +58,8 @@ class SolverPool:
 
     def get(self, pb):
         for s in self.solvers:
-            if s.matches(pb):
+            same = s.matches(pb) if hasattr(s, "matches") else (s.n, s.h, s.nc) == (pb.n_rooms, pb.horizon, pb.n_channels)
+            if same:
                 return s
         with Timed() as t:
             s = self.make(pb)
@@ -163,6 +165,8 @@ def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int)
 
 
 def main() -> None:
+    warnings.filterwarnings("ignore", module="do_mpc")         # optional-feature notices of do-mpc
+    warnings.filterwarnings("ignore", category=FutureWarning, module="casadi")
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--instances", nargs="*", default=[str(INSTANCE_DIR)])
     ap.add_argument("--no-dompc", action="store_true")

@@ -71,6 +71,10 @@ class ScpOptions:
     assembly: str = "numpy"            # "numpy" (lp.py) | "pyomo" (pyomo_model.py, the declared model)
     warm_basis: bool = True            # first LP from the basis of the warm start's primal point
     fan_tangent_rows: bool = False     # fan power as rows of tangents (previous model) instead of its linearisation
+    # LP kinds whose first LP starts from the previous decision's basis of that kind, shifted: the fixed-flow
+    # LP only (the last trust-region LP of a decision has a small radius, its basis fits the next first
+    # one badly: 2x the simplex iterations for SA in winter, measured on a closed-loop day)
+    carry_bases: tuple[str, ...] = ("polish",)
 
 
 @dataclass
@@ -380,7 +384,7 @@ class ScpSolver:
             else:
                 lp = passed = self.lp_arrays(x)
                 start = hs.getBasis() if kind in bases else None
-                if start is None and kind in carried:
+                if start is None and kind in carried and kind in o.carry_bases:
                     start = self._basis(*carried.pop(kind))
                 if start is None:
                     start = last_basis
