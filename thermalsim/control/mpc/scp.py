@@ -120,16 +120,30 @@ class Iterate:
 
 @dataclass
 class LpSolution:
+    """One LP's result. The primal values are read at once; duals and row activities only when
+    asked for (reading a HiGHS solution vector into numpy costs ~0.1 ms per 1,000 entries), which
+    is valid until the next LP on the same HiGHS instance."""
+
     ok: bool
     status: str
     objective: float
     col: np.ndarray
-    row_value: np.ndarray
-    row_dual: np.ndarray
-    col_dual: np.ndarray
     simplex_iterations: int
     seconds: float
     numbers: LpNumbers
+    _solution: object = None
+
+    @property
+    def row_value(self) -> np.ndarray:
+        return np.asarray(self._solution.row_value)
+
+    @property
+    def row_dual(self) -> np.ndarray:
+        return np.asarray(self._solution.row_dual)
+
+    @property
+    def col_dual(self) -> np.ndarray:
+        return np.asarray(self._solution.col_dual)
 
 
 class ScpSolver:
@@ -288,22 +302,23 @@ class ScpSolver:
                 hs.setBasis(basis)
         hs.run()
         st = hs.getModelStatus()
-        its = int(hs.getInfo().simplex_iteration_count)
+        info = hs.getInfo()
+        its = int(info.simplex_iteration_count)
         ok = st == highspy.HighsModelStatus.kOptimal
         if not ok:
             # numerical trouble from the start basis: solve once more from the slack basis
             hs.clearSolver()
             hs.run()
             st = hs.getModelStatus()
-            its += int(hs.getInfo().simplex_iteration_count)
+            info = hs.getInfo()
+            its += int(info.simplex_iteration_count)
             ok = st == highspy.HighsModelStatus.kOptimal
         dt = time.perf_counter() - t0
         if not ok:
-            empty = np.zeros(0)
-            return LpSolution(False, str(st), np.inf, empty, empty, empty, empty, its, dt, x)
+            return LpSolution(False, str(st), np.inf, np.zeros(0), its, dt, x)
         sol = hs.getSolution()
-        return LpSolution(True, str(st), float(hs.getInfo().objective_function_value), np.asarray(sol.col_value),
-                          np.asarray(sol.row_value), np.asarray(sol.row_dual), np.asarray(sol.col_dual), its, dt, x)
+        return LpSolution(True, str(st), float(info.objective_function_value), np.asarray(sol.col_value), its, dt, x,
+                          _solution=sol)
 
     def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
         """An alien start basis from status codes (``_status``); HiGHS completes and repairs it
@@ -349,7 +364,7 @@ class ScpSolver:
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
         last_basis: object | None = None
         carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
-        points: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
         radius = o.radius_init
         last_polish: LpSolution | None = None      # fixed-flow LP whose flows are it.v, if any
@@ -403,8 +418,8 @@ class ScpSolver:
             if res.ok:
                 bases[kind] = True
                 last_basis = hs.getBasis()
-                points[kind] = (_status(res.col, lp.col_lower, lp.col_upper),
-                                _status(res.row_value, lp.row_lower, lp.row_upper))
+                if kind in o.carry_bases:
+                    last_lp[kind] = (res, lp)
             return res
 
         def polish(at: Iterate, bound: float) -> tuple[Iterate, LpSolution | None]:
@@ -496,6 +511,8 @@ class ScpSolver:
                 it, _ = polish(it, it.merit)
                 history.append(it.merit)
         plan = Plan(it.v, it.u, it.s, recirc=it.ev.recirc, fan_effect_pmv=it.ev.fan_effect_pmv)
+        points = {kind: (_status(res.col, lp.col_lower, lp.col_upper), _status(res.row_value, lp.row_lower, lp.row_upper))
+                  for kind, (res, lp) in last_lp.items()}
         return ScpResult(plan=plan, evaluation=it.ev, status=status, iterations=max(k_it, 0), lp_solves=n_lp,
                          simplex_iterations=n_simplex, wall_s=time.perf_counter() - t_start,
                          cpu_s=time.process_time() - c_start, highs_s=highs_s, lps_skipped=n_skipped, history=history,
