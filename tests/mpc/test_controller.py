@@ -92,3 +92,12 @@ def test_published_command_is_projected_onto_the_schema_bounds(make_scenario) ->
     assert "2 value(s) projected onto the schema bounds" in cmd.note       # 20.5 -> 20 and 1.3 -> 1
     with pytest.raises(Exception):                              # the unprojected value is what failed before
         encode(AhuCommand(**{**cmd.__dict__, "planned_heater_duty": (1.0000000000000224,) + cmd.planned_heater_duty[1:]}))
+
+
+@pytest.mark.parametrize("line,field", [('scp_solver = "fast"', "scp_solver"), ("scp_max_lps = 0", "scp_max_lps"),
+                                        ('time_budget_s = "soon"', "time_budget_s")])
+def test_a_bad_mpc_option_value_names_the_file_and_field(make_scenario, line: str, field: str) -> None:
+    from thermalsim.building import ConfigError
+    path = make_scenario("badopt", controller="mpc-ns", spot=False)
+    with pytest.raises(ConfigError, match=f"controller.options.{field}"):
+        _with_options(path, line)

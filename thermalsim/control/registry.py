@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 from thermalsim.control.base import Controller, ControllerContext, Observation
-from thermalsim.control.mpc.options import MPC_OPTIONS
+from thermalsim.control.mpc.options import MPC_OPTIONS, mpc_option_error
 
 #: every field of an Observation (what a controller may declare it consumes)
 OBSERVATION_FIELDS: frozenset[str] = frozenset(f.name for f in dataclasses.fields(Observation))
@@ -32,6 +32,8 @@ class ControllerSpec:
     factory: Callable[[ControllerContext], Controller]
     consumes: frozenset[str]                 # Observation fields the controller reads
     options: Mapping[str, str] = dataclasses.field(default_factory=dict)   # option -> description
+    #: why a value is not acceptable for an option (None if it is); None: values are not checked here
+    option_error: Callable[[str, Any], str | None] | None = None
 
     def __post_init__(self) -> None:
         unknown = self.consumes - OBSERVATION_FIELDS
@@ -78,9 +80,9 @@ SPECS: dict[str, ControllerSpec] = {s.name: s for s in (
     ControllerSpec("reactive", "after Ardakanian et al. 2016: serves rooms measured occupied",
                    _reactive, _ALWAYS | _TEMPS | _MEASURED_OCC | {"t_out_now_c"}),
     ControllerSpec("mpc-ns", "MPC without SPOT (paper §3.3), Pyomo + HiGHS", _mpc(False),
-                   OBSERVATION_FIELDS, MPC_OPTIONS),
+                   OBSERVATION_FIELDS, MPC_OPTIONS, mpc_option_error),
     ControllerSpec("mpc-sa", "SPOT-aware MPC (paper §3.4), Pyomo + HiGHS", _mpc(True),
-                   OBSERVATION_FIELDS, MPC_OPTIONS),
+                   OBSERVATION_FIELDS, MPC_OPTIONS, mpc_option_error),
 )}
 
 #: name -> factory (kept for callers that only build controllers)

@@ -26,3 +26,34 @@ MPC_OPTIONS: dict[str, str] = {
     "lp_iteration_limit": "solver 'lp': simplex iteration limit per LP [20000]",
     "scp_polish_first": "exact fixed-flow LP at the start point first [true]",
 }
+
+#: options whose value is one of a few names
+MPC_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
+    "scp_solver": ("lp", "legacy"), "scp_assembly": ("numpy", "pyomo"), "scp_update": ("direct", "pyomo"),
+    "spot_devices": ("season", "both"), "occupant_heat_comfort": ("robust", "nominal"),
+}
+#: numeric options: (type, smallest allowed value)
+MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {
+    "horizon_steps": (int, 1), "scp_max_iter": (int, 0), "scp_max_lps": (int, 1), "lp_iteration_limit": (int, 1),
+    "time_budget_s": (float, 0.0), "comfort_margin_k": (float, 0.0), "limit_margin_k": (float, 0.0),
+    "penalty_comfort_kwh_per_k": (float, 0.0), "penalty_limits_kwh_per_k": (float, 0.0),
+}
+
+
+def mpc_option_error(name: str, value: object) -> str | None:
+    """Why ``value`` is not acceptable for MPC option ``name`` (None if it is): the scenario loader
+    reports it with the file and the field before anything runs."""
+    if name in MPC_OPTION_CHOICES and value not in MPC_OPTION_CHOICES[name]:
+        return f"must be one of {list(MPC_OPTION_CHOICES[name])}, got {value!r}"
+    if name in MPC_OPTION_NUMBERS:
+        kind, smallest = MPC_OPTION_NUMBERS[name]
+        ok_type = isinstance(value, int) if kind is int else isinstance(value, (int, float))
+        if isinstance(value, bool) or not ok_type:
+            return f"must be {'an integer' if kind is int else 'a number'}, got {value!r}"
+        if value < smallest:
+            return f"must be >= {smallest}, got {value!r}"
+    if name in ("spot_only_occupied", "scp_polish_first") and not isinstance(value, bool):
+        return f"must be true or false, got {value!r}"
+    if name == "model_params" and not isinstance(value, dict):
+        return f"must be a table, got {value!r}"
+    return None
