@@ -10,9 +10,10 @@ is recorded (status 'fallback-schedule', an ErrorReport).
 
 Every number of the published command is projected onto the bounds its message schema states
 before encoding (``project_onto_schema``; moves above 1e-9 are counted in the note), so rounding
-in a controller never stops a run. The wall-clock and CPU time of each decision go to the
+in a controller never stops a run. For a controller that solves something worth timing (it sets
+``publishes_diagnostics``: the MPC), the wall-clock and CPU time of each decision go to the
 diagnostics topic ``diag/controller`` (machine-dependent, skipped by identity checks), never into
-the command.
+the command; the recordings of the other controllers are unchanged, byte for byte.
 """
 from __future__ import annotations
 
@@ -146,7 +147,8 @@ class ControllerCore(ServiceCore):
                                 decision.planned_fan_effect_pmv, note)
             self.previous = decision
             out.append(("control/ahu", self._command(tick, decision)))
-            out.append(self._diagnostics(tick, time.perf_counter() - wall0, time.process_time() - cpu0))
+            if getattr(self.controller, "publishes_diagnostics", False):   # a solver worth timing (the MPC)
+                out.append(self._diagnostics(tick, time.perf_counter() - wall0, time.process_time() - cpu0))
             self.recent = occ_now.copy()      # recent = measured occupancy since this decision
         else:
             self.recent = np.maximum(self.recent, occ_now)

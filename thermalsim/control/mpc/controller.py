@@ -198,6 +198,8 @@ class MpcController:
     _last_u: float | None = None
     #: machine-dependent figures of the last decision (HiGHS seconds), for the diagnostics topic only
     last_diagnostic_detail: str = ""
+    #: the controller service times each decision onto diag/controller (docs/causality.md)
+    publishes_diagnostics: bool = True
     decisions: int = field(default=0)
 
     def __post_init__(self) -> None:
