@@ -61,7 +61,7 @@ class ScpOptions:
     accept_ratio: float = 0.1
     good_ratio: float = 0.75
     tol_rel: float = 1e-5              # stop when the predicted decrease < tol_rel * |merit| + tol_abs
-    tol_abs: float = 1e-7
+    tol_abs: float = 1e-3              # [kWh] 1 Wh of a 24-h plan: below it a predicted decrease is noise
     time_budget_s: float = 60.0        # wall-clock SAFETY NET per solve [s]; firing is reported
     polish: bool = True                # exact fixed-flow LP at the end
     polish_first: bool = True          # exact fixed-flow LP at the start point
