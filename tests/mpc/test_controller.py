@@ -101,3 +101,10 @@ def test_a_bad_mpc_option_value_names_the_file_and_field(make_scenario, line: st
     path = make_scenario("badopt", controller="mpc-ns", spot=False)
     with pytest.raises(ConfigError, match=f"controller.options.{field}"):
         _with_options(path, line)
+
+
+def test_the_previous_solver_stays_selectable(make_scenario, tmp_path) -> None:
+    path = make_scenario("mpc-legacy", season="winter", hours=1.0, controller="mpc-ns", spot=False)
+    out = run_inprocess(_with_options(path, 'scp_solver = "legacy"'), tmp_path / "run.mcap", progress=False)
+    cmds = _messages(out, "/control/ahu")
+    assert len(cmds) == 6 and all(c["status"] == "ok" and c["note"].startswith("legacy scp") for c in cmds)

@@ -7,9 +7,9 @@ at the start and at the end). This module is its fast implementation:
 * the LP is assembled directly (``lp.py``) in a pattern fixed per problem structure and handed to
   HiGHS in one ``passModel``; the Pyomo model of ``pyomo_model.py`` declares the same LP and can
   be selected instead (``ScpOptions.assembly = "pyomo"``; a test proves both give the same LP);
-* the first LP of a decision starts from a basis read off the warm start's primal point (the
-  previous plan shifted: the basis "shifted with the plan"), every later LP from the basis of the
-  LP before it;
+* warm bases: the first fixed-flow LP of a decision starts from the previous decision's last
+  fixed-flow basis shifted one step with the plan (or, without one, from the basis read off the
+  warm start's own LP point), every later LP from the basis of the LP before it of its kind;
 * no LP whose answer is already known is solved: after a fixed-flow LP, the reduced costs of the
   flows bound the decrease any trust-region LP at that point could predict (LP duality, below);
   if that bound is below the stopping tolerance the scheme stops without the LP that would only
