@@ -18,7 +18,7 @@ from thermalsim.runtime.inprocess import run_inprocess
 from thermalsim.scenario import load_scenario, scenario_from_text
 from thermalsim.services.controller.core import ControllerCore
 
-from conftest import load_instance
+from mpc_harness import load_instance
 
 NOTE = re.compile(r"^scp \d+ it, \d+ LP \(\d+ certified\), \d+ simplex it")
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.sparse import csc_matrix
 
-from conftest import load_instance
+from mpc_harness import load_instance
 from thermalsim.control.mpc.lp import LpLayout
 from thermalsim.control.mpc.problem import static_data
 from thermalsim.control.mpc.pyomo_model import PyomoLp

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import INSTANCE_DIR, load_instance
+from mpc_harness import INSTANCE_DIR, load_instance
 from mpc_harness.reference import IpoptReference, best_of_starts, standard_starts
 from thermalsim.control.mpc.scp import GUARD_STATUS, ScpOptions, ScpSolver
 from thermalsim.control.mpc.scp_legacy import ScpMpcSolver, ScpOptions as LegacyOptions
