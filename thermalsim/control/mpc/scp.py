@@ -404,7 +404,7 @@ class ScpSolver:
                 if start is None:
                     start = last_basis
                 if start is None and o.warm_basis:
-                    col, act = primal_point(self.layout, it, x, lp, sd.delta_free_k)
+                    col, act = primal_point(self.layout, at, x, lp, sd.delta_free_k)
                     start = self._basis(_status(col, lp.col_lower, lp.col_upper), _status(act, lp.row_lower, lp.row_upper))
             c0 = time.process_time()
             res = self._solve_lp(hs, passed, x, start)
