@@ -14,28 +14,44 @@ Default paths are the package-data copies under ``thermalsim/data/occupancy`` (s
 
 Generic CSV format
 ------------------
-A header row, then one row per reading, comma separated, UTF-8::
+A header row, then one row per reading, comma separated, UTF-8 (a byte-order mark is
+accepted)::
 
     timestamp,space_id,occupied
     2024-03-04T08:00:00,room-101,0
-    2024-03-04T08:01:00,room-101,1
+    2024-03-04T08:05:00,room-101,1
 
-* ``timestamp``: ISO 8601 local wall-clock time without UTC offset
-  (``YYYY-MM-DD HH:MM[:SS[.ffffff]]``, ``T`` or space separator);
+* ``timestamp``: ``YYYY-MM-DD HH:MM[:SS[.ffffff]]`` (``T`` or space separator; hours, days
+  and months with or without zero padding, so ``2019-04-24 0:00`` is accepted). Without a
+  UTC offset it is local wall-clock time. With one (``Z``, ``+01:00``) it is an instant and
+  is **converted** to the building's local time ``timezone`` (an IANA name or a fixed
+  offset; see :mod:`thermalsim.timeparse`); offsets without a ``timezone`` are refused;
 * ``space_id``: non-empty text; several spaces may share a file;
 * ``occupied``: ``0`` or ``1`` (``0.0``/``1.0`` accepted);
-* readings regularly sampled (any period up to ``max_gap_s``), strictly increasing in
-  time per space (rows of different spaces may interleave). Extra columns are ignored.
-  Event logs (a row only at each change of state) are not this format: resample them
-  to regular samples first.
+* readings regularly sampled at any period (30 s, 1 min, 5 min, 15 min, 1 h, ...), strictly
+  increasing in time per space (rows of different spaces may interleave). A reading covers
+  the interval from its timestamp to the next reading. Extra columns are ignored. Event
+  logs (a row only at each change of state) are not this format: resample them to regular
+  samples first.
+
+The gap rule: a reading holds until the next one if they are at most ``max_gap_s`` apart;
+by default (``max_gap_s=None``) that is max(600 s, the space's sampling period), so hourly
+data load without options and a missing hourly reading is a one-hour gap. An explicit
+``max_gap_s`` shorter than the sampling period is refused.
+
+Motion sensors: ``hold_time_s`` applies the usual PIR hold - an absence shorter than the
+hold, between two occupied readings, counts as occupied
+(:func:`~thermalsim.occupancy.strings.fill_short_absences`).
 
 Local days with a daylight-saving change are not special-cased: time is taken as wall
 clock, so a spring-forward day has an hour of gap and a fall-back day fails the
-monotonic-time check.
+monotonic-time check (read the file in local standard time with a fixed-offset
+``timezone`` instead).
 
-Every loader raises :class:`OccupancyDataError` on a missing column, an unparsable
-timestamp, time that does not strictly increase (per space), or an occupancy value that
-is not 0 or 1 (including empty and NaN).
+Every loader raises :class:`OccupancyDataError` on a binary or non-UTF-8 file, a missing
+column, an unparsable timestamp, a UTC offset without a time zone, time that does not
+strictly increase (per space), or an occupancy value that is not 0 or 1 (including empty
+and NaN).
 
 Days and pools
 --------------
@@ -69,10 +85,13 @@ except ImportError:  # pragma: no cover - Python 3.10
 from thermalsim.occupancy.strings import (
     DEFAULT_MAX_GAP_S,
     SAMPLES_PER_DAY,
+    TICK_S,
     OccupancyDay,
+    fill_short_absences,
     gap_ranges,
     resample_to_slots,
 )
+from thermalsim.timeparse import TimestampError, parse_timestamp, to_local
 
 __all__ = [
     "OccupancyDataError",
@@ -83,6 +102,7 @@ __all__ = [
     "load_uci",
     "load_arup",
     "load_generic_csv",
+    "sampling_period_s",
 ]
 
 PathLike = Union[str, os.PathLike, Traversable]
@@ -160,28 +180,52 @@ def _source_label(path: PathLike, dataset_dir: str | None) -> str:
 
 
 def _open_text(path: PathLike):
+    # utf-8-sig: a spreadsheet's byte-order mark must not become part of the first header
     if isinstance(path, (str, os.PathLike)):
-        return open(path, "r", encoding="utf-8", newline="")
-    return path.open("r", encoding="utf-8", newline="")
+        return open(path, "r", encoding="utf-8-sig", newline="")
+    return path.open("r", encoding="utf-8-sig", newline="")
 
 
-def _parse_time(text: str, path: str, line: int) -> float:
-    """Seconds since 1970-01-01 00:00 of a naive local ISO 8601 timestamp."""
-    s = text.strip()
-    if not s:
-        raise OccupancyDataError(path, line, "empty timestamp")
-    try:
-        stamp = _dt.datetime.fromisoformat(s)
-    except ValueError:
-        raise OccupancyDataError(
-            path, line, f"unparsable timestamp {text!r} (expected ISO 8601 local time)"
-        ) from None
-    if stamp.tzinfo is not None:
-        raise OccupancyDataError(
-            path, line,
-            f"timestamp {text!r} has a UTC offset; give local wall-clock time without offset",
-        )
-    return (stamp - _EPOCH).total_seconds()
+def _read_head(path: PathLike, n: int = 4096) -> bytes:
+    if isinstance(path, (str, os.PathLike)):
+        with open(path, "rb") as fh:
+            return fh.read(n)
+    with path.open("rb") as fh:
+        return fh.read(n)
+
+
+@dataclass
+class _Clock:
+    """How the timestamps of one file become local time (and whether they carry offsets)."""
+
+    zone: _dt.tzinfo | None
+    aware: bool | None = None   # None until the first timestamp
+
+    def seconds(self, text: str, path: str, line: int) -> float:
+        """Seconds since 1970-01-01 00:00 local time of one timestamp."""
+        s = text.strip()
+        if not s:
+            raise OccupancyDataError(path, line, "empty timestamp")
+        try:
+            stamp = parse_timestamp(s)
+        except TimestampError as exc:
+            raise OccupancyDataError(path, line, str(exc)) from None
+        aware = stamp.tzinfo is not None
+        if self.aware is None:
+            self.aware = aware
+        elif aware != self.aware:
+            raise OccupancyDataError(
+                path, line,
+                f"timestamp {s!r} {'has a' if aware else 'has no'} UTC offset, unlike the earlier rows; "
+                "use one convention throughout the file")
+        if aware and self.zone is None:
+            raise OccupancyDataError(
+                path, line,
+                f"timestamp {s!r} carries a UTC offset but no building time zone is given; set the time zone "
+                "(scenario key occupancy.timezone, e.g. 'Europe/Brussels' or '+01:00') so that readings are "
+                "converted to local time (offsets are never dropped)")
+        local = to_local(stamp, self.zone)
+        return (local - _EPOCH).total_seconds()
 
 
 def _parse_occupied(text: str, column: str, path: str, line: int) -> int:
@@ -222,13 +266,25 @@ def _read_rows(
     row_number_column: bool,
     file_idx: int,
     series: dict[str, _Series],
+    timezone: _dt.tzinfo | None = None,
 ) -> None:
     """Parse one CSV file into ``series`` (per space), validating every row."""
     label = _label(path)
     try:
-        fh = _open_text(path)
+        head = _read_head(path)
     except FileNotFoundError:
         raise OccupancyDataError(label, 0, "file not found") from None
+    except IsADirectoryError:
+        raise OccupancyDataError(label, 0, "is a folder, not a CSV file") from None
+    except OSError as exc:
+        raise OccupancyDataError(label, 0, f"cannot read: {exc.strerror or exc}") from None
+    if b"\x00" in head:
+        raise OccupancyDataError(
+            label, 1 + head[: head.index(b"\x00")].count(b"\n"),
+            "binary data (NUL bytes), not a CSV text file; occupancy files are UTF-8 CSV "
+            "(timestamp,space_id,occupied; docs/occupancy.md)")
+    clock = _Clock(timezone)
+    fh = _open_text(path)
     with fh:
         reader = csv.reader(fh)
         try:
@@ -237,6 +293,8 @@ def _read_rows(
             raise OccupancyDataError(label, 0, "empty file (no header row)") from None
         except csv.Error as exc:
             raise OccupancyDataError(label, 1, f"CSV error: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise _decode_error(label, 1, exc) from None
         it = _header_index(header, time_col, label)
         iv = _header_index(header, value_col, label)
         isp = _header_index(header, space_col, label) if space_col else None
@@ -252,7 +310,7 @@ def _read_rows(
                     raise OccupancyDataError(
                         label, line, f"expected {n_head} fields, found {len(row)}"
                     )
-                t = _parse_time(row[it], label, line)
+                t = clock.seconds(row[it], label, line)
                 v = _parse_occupied(row[iv], value_col, label, line)
                 if isp is not None:
                     space = row[isp].strip()
@@ -267,11 +325,15 @@ def _read_rows(
                         f"line {s.last_line}" if s.last_file == file_idx
                         else "the previous file's last reading"
                     )
+                    hint = ""
+                    if clock.aware and timezone is not None and not isinstance(timezone, _dt.timezone):
+                        hint = ("; local time repeats when daylight saving ends: give the time zone as a "
+                                "fixed offset (e.g. '+01:00', local standard time) instead")
                     raise OccupancyDataError(
                         label, line,
                         f"time {row[it].strip()!r} is not after the previous reading "
                         f"{prev.isoformat(sep=' ')} ({where}) for space {space!r}; "
-                        "time must strictly increase",
+                        f"time must strictly increase{hint}",
                     )
                 s.times_s.append(t)
                 s.values.append(v)
@@ -280,6 +342,22 @@ def _read_rows(
                 s.last_file = file_idx
         except csv.Error as exc:
             raise OccupancyDataError(label, reader.line_num, f"CSV error: {exc}") from None
+        except UnicodeDecodeError as exc:
+            raise _decode_error(label, reader.line_num + 1, exc) from None
+
+
+def _decode_error(label: str, line: int, exc: UnicodeDecodeError) -> OccupancyDataError:
+    bad = exc.object[exc.start:exc.start + 1].hex() if isinstance(exc.object, bytes) else "?"
+    return OccupancyDataError(
+        label, line,
+        f"not UTF-8 text (byte 0x{bad} cannot be decoded); occupancy files are UTF-8 CSV "
+        "(timestamp,space_id,occupied; docs/occupancy.md): re-save the file as UTF-8 CSV")
+
+
+def sampling_period_s(times_s: np.ndarray) -> float:
+    """Nominal sampling period of one space's readings [s]: the median interval (30 s if one reading)."""
+    t = np.asarray(times_s, dtype=np.float64)
+    return float(np.median(np.diff(t))) if t.size > 1 else float(TICK_S)
 
 
 def _series_to_days(
@@ -287,20 +365,32 @@ def _series_to_days(
     series: _Series,
     sources: Sequence[str],
     *,
-    max_gap_s: float,
+    max_gap_s: float | None,
     partial_days: bool,
+    hold_time_s: float = 0.0,
+    label: str = "",
 ) -> list[OccupancyDay]:
-    """Resample one space's readings onto 30-s slots and cut them into days."""
+    """Resample one space's readings onto 30-s slots, apply the hold time, cut into days."""
     t = np.asarray(series.times_s, dtype=np.float64)
     v = np.asarray(series.values, dtype=np.uint8)
     f = np.asarray(series.file_idx, dtype=np.int64)
     if t.size == 0:
         return []
+    period = sampling_period_s(t)
+    gap = max(DEFAULT_MAX_GAP_S, period) if max_gap_s is None else float(max_gap_s)
+    if period > gap:
+        raise OccupancyDataError(
+            label or sources[0], 0,
+            f"space {space!r} is sampled every {period:g} s but max_gap_s = {gap:g} s: every interval "
+            f"would be a gap; set max_gap_s (scenario key occupancy.max_gap_s) to at least {period:g} s, "
+            "or leave it unset (default: max(600 s, the sampling period))")
     first_day_s = math.floor(t[0] / _DAY_S) * _DAY_S
     n_days = int(math.floor(t[-1] / _DAY_S) - first_day_s / _DAY_S) + 1
     bits, observed = resample_to_slots(
-        t - first_day_s, v, n_days * SAMPLES_PER_DAY, max_gap_s=max_gap_s
+        t - first_day_s, v, n_days * SAMPLES_PER_DAY, max_gap_s=gap, nominal_period_s=period
     )
+    if hold_time_s > 0:
+        bits = fill_short_absences(bits, hold_time_s, observed=observed)
     bits = bits.reshape(n_days, SAMPLES_PER_DAY)
     observed = observed.reshape(n_days, SAMPLES_PER_DAY)
     day_of_reading = ((t - first_day_s) // _DAY_S).astype(np.int64)
@@ -322,6 +412,7 @@ def _series_to_days(
                 generated=False,
                 observed_fraction=frac,
                 gaps=gap_ranges(observed[d]) if frac < 1.0 else (),
+                sampling_period_s=period,
             )
         )
     return days
@@ -339,8 +430,9 @@ def _as_list(paths: PathLike | Iterable[PathLike]) -> list[PathLike]:
 def load_uci(
     paths: PathLike | Iterable[PathLike] | None = None,
     *,
-    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    max_gap_s: float | None = None,
     partial_days: bool = False,
+    hold_time_s: float = 0.0,
 ) -> list[OccupancyDay]:
     """Load the UCI Occupancy Detection data set as 30-s occupancy strings.
 
@@ -350,10 +442,13 @@ def load_uci(
         UCI files (``datatest.txt``, ``datatraining.txt``, ``datatest2.txt``). All are
         the same room and are merged in the order given; they must not overlap in
         time. Default: the three shipped copies, in time order.
-    max_gap_s : float
-        Gaps between readings up to this length are bridged by holding [s].
+    max_gap_s : float, optional
+        Gaps between readings up to this length are bridged by holding [s]; default
+        max(600 s, sampling period).
     partial_days : bool
         Also return days not fully covered (with ``gaps``); default whole days only.
+    hold_time_s : float
+        Absences shorter than this count as occupied [s] (0: none).
 
     Returns
     -------
@@ -388,15 +483,17 @@ def load_uci(
     sources = [_source_label(p, "uci-occupancy-detection") for p in files]
     out: list[OccupancyDay] = []
     for space, s in series.items():
-        out += _series_to_days(space, s, sources, max_gap_s=max_gap_s, partial_days=partial_days)
+        out += _series_to_days(space, s, sources, max_gap_s=max_gap_s, partial_days=partial_days,
+                               hold_time_s=hold_time_s)
     return out
 
 
 def load_arup(
     path: PathLike | None = None,
     *,
-    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    max_gap_s: float | None = None,
     partial_days: bool = False,
+    hold_time_s: float = 0.0,
 ) -> list[OccupancyDay]:
     """Load the Arup desk PIR file as 30-s occupancy strings.
 
@@ -405,10 +502,14 @@ def load_arup(
     path : path, optional
         CSV with columns ``time,name,time,value,dayofweek,hour,Occupancy_State``.
         Default: the shipped ``occupancy_train_d1motion.csv``.
-    max_gap_s : float
-        Gaps between readings up to this length are bridged by holding [s].
+    max_gap_s : float, optional
+        Gaps between readings up to this length are bridged by holding [s]; default
+        max(600 s, sampling period).
     partial_days : bool
         Also return days not fully covered (with ``gaps``); default whole days only.
+    hold_time_s : float
+        PIR hold: absences shorter than this count as occupied [s] (0: the raw motion
+        signal; the default pool uses 1200 s, docs/occupancy.md).
 
     Returns
     -------
@@ -437,7 +538,8 @@ def load_arup(
     out: list[OccupancyDay] = []
     for name, s in series.items():
         out += _series_to_days(
-            f"arup-desk/{name}", s, sources, max_gap_s=max_gap_s, partial_days=partial_days
+            f"arup-desk/{name}", s, sources, max_gap_s=max_gap_s, partial_days=partial_days,
+            hold_time_s=hold_time_s,
         )
     return out
 
@@ -445,11 +547,13 @@ def load_arup(
 def load_generic_csv(
     path: PathLike,
     *,
-    max_gap_s: float = DEFAULT_MAX_GAP_S,
+    max_gap_s: float | None = None,
     partial_days: bool = False,
     timestamp_column: str = "timestamp",
     space_column: str = "space_id",
     occupied_column: str = "occupied",
+    timezone: _dt.tzinfo | None = None,
+    hold_time_s: float = 0.0,
 ) -> list[OccupancyDay]:
     """Load a CSV in the generic ThermalSim occupancy format (module docstring).
 
@@ -457,13 +561,18 @@ def load_generic_csv(
     ----------
     path : path
         The CSV file.
-    max_gap_s : float
+    max_gap_s : float, optional
         Gaps between readings up to this length are bridged by holding [s]; must be at
-        least the sampling period.
+        least the sampling period. Default max(600 s, each space's sampling period).
     partial_days : bool
         Also return days not fully covered (with ``gaps``); default whole days only.
     timestamp_column, space_column, occupied_column : str
         Column names, if the file uses others.
+    timezone : datetime.tzinfo, optional
+        The building's time zone (:func:`thermalsim.timeparse.parse_timezone`); required
+        if the timestamps carry UTC offsets, which are converted to it.
+    hold_time_s : float
+        Motion-sensor hold: absences shorter than this count as occupied [s] (0: none).
 
     Returns
     -------
@@ -473,10 +582,11 @@ def load_generic_csv(
     series: dict[str, _Series] = {}
     _read_rows(
         path, time_col=timestamp_column, value_col=occupied_column, space_col=space_column,
-        default_space="", row_number_column=False, file_idx=0, series=series,
+        default_space="", row_number_column=False, file_idx=0, series=series, timezone=timezone,
     )
     sources = [_source_label(path, None)]
     out: list[OccupancyDay] = []
     for space, s in series.items():
-        out += _series_to_days(space, s, sources, max_gap_s=max_gap_s, partial_days=partial_days)
+        out += _series_to_days(space, s, sources, max_gap_s=max_gap_s, partial_days=partial_days,
+                               hold_time_s=hold_time_s, label=_label(path))
     return out

@@ -55,6 +55,8 @@ __all__ = [
     "resample_to_slots",
     "gap_ranges",
     "format_gaps",
+    "fill_short_absences",
+    "change_quantum_slots",
 ]
 
 TICK_S: int = 30
@@ -136,6 +138,10 @@ class OccupancyDay:
     gaps : tuple of (int, int)
         Uncovered periods as ``(start_s, end_s)`` seconds after local midnight,
         half-open, multiples of 30 s. Empty when ``observed_fraction == 1``.
+    sampling_period_s : float
+        Nominal sampling period of the source the day was read from [s] (median interval
+        between readings; 30 for generated days). Data coarser than 30 s are repeated onto
+        the 30-s grid, so the string cannot change state between two readings.
 
     Notes
     -----
@@ -149,6 +155,7 @@ class OccupancyDay:
     generated: bool
     observed_fraction: float
     gaps: tuple[tuple[int, int], ...] = field(default=())
+    sampling_period_s: float = float(TICK_S)
 
     def __post_init__(self) -> None:
         bits = as_bits(self.bits, name="OccupancyDay.bits")
@@ -165,6 +172,9 @@ class OccupancyDay:
         object.__setattr__(self, "bits", bits)
         object.__setattr__(self, "observed_fraction", float(self.observed_fraction))
         object.__setattr__(self, "gaps", tuple((int(a), int(b)) for a, b in self.gaps))
+        if not float(self.sampling_period_s) > 0:
+            raise ValueError(f"sampling_period_s must be > 0, got {self.sampling_period_s}")
+        object.__setattr__(self, "sampling_period_s", float(self.sampling_period_s))
 
     @property
     def occupied_fraction(self) -> float:
@@ -364,3 +374,89 @@ def format_gaps(gaps: tuple[tuple[int, int], ...]) -> str:
         return f"{s // 3600:02d}:{(s % 3600) // 60:02d}:{s % 60:02d}"
 
     return ", ".join(f"{hms(a)}-{hms(b)}" for a, b in gaps) or "none"
+
+
+def fill_short_absences(
+    bits: np.ndarray, min_absence_s: float, *, observed: np.ndarray | None = None
+) -> np.ndarray:
+    """Motion-sensor hold time: absences shorter than ``min_absence_s`` count as occupied.
+
+    A passive-infrared (PIR) sensor reports motion, not presence: a seated occupant reads
+    as minutes of "absence". The usual treatment is a hold (time delay): a run of
+    unoccupied samples that lies *between* two occupied samples and is shorter than the
+    hold is set to occupied. Arrival and departure are unchanged (unlike a sensor's
+    off-delay, which would also extend the last occupied run by the delay).
+
+    Parameters
+    ----------
+    bits : array_like
+        0/1 samples at 30 s, 1-D (one day or a multi-day series).
+    min_absence_s : float
+        Hold time [s]: absences strictly shorter than this are filled; 0 returns a copy.
+    observed : array_like of bool, optional
+        Coverage of each sample; an absence touching an unobserved sample is a gap, not
+        an absence, and is never filled.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``uint8`` copy of ``bits`` with the short absences filled.
+    """
+    x = np.array(as_bits(bits, name="bits"), dtype=np.uint8, copy=True)
+    if x.ndim != 1:
+        raise ValueError(f"fill_short_absences takes a 1-D array, got shape {x.shape}")
+    if min_absence_s < 0:
+        raise ValueError(f"min_absence_s must be >= 0, got {min_absence_s}")
+    n_min = int(np.ceil(min_absence_s / TICK_S - 1e-9))
+    if n_min <= 1 or x.size < 3:
+        return x
+    zero = x == 0
+    if observed is not None:
+        obs = np.asarray(observed, dtype=bool)
+        if obs.shape != x.shape:
+            raise ValueError("observed must have the shape of bits")
+        blocked = ~obs
+    else:
+        blocked = np.zeros(x.shape, dtype=bool)
+    edges = np.diff(np.concatenate(([0], zero.astype(np.int8), [0])))
+    starts = np.flatnonzero(edges == 1)      # first zero of each run
+    ends = np.flatnonzero(edges == -1)       # one past its last zero
+    interior = (starts > 0) & (ends < x.size)
+    short = (ends - starts) < n_min
+    if blocked.any():
+        csum = np.concatenate(([0], np.cumsum(blocked)))
+        touches_gap = (csum[ends] - csum[starts]) > 0
+        # a run next to a gap is not bounded by observed occupancy either
+        left = np.where(starts > 0, blocked[np.maximum(starts - 1, 0)], True)
+        right = np.where(ends < x.size, blocked[np.minimum(ends, x.size - 1)], True)
+        ok = ~(touches_gap | left | right)
+    else:
+        ok = np.ones(starts.size, dtype=bool)
+    for a, b in zip(starts[interior & short & ok], ends[interior & short & ok]):
+        x[a:b] = 1
+    return x
+
+
+def change_quantum_slots(bits: np.ndarray) -> int:
+    """Largest number of 30-s slots ``q`` such that every state change falls on a multiple of ``q``.
+
+    Strings read from data sampled every ``P`` seconds (aligned to midnight) change state
+    only at multiples of ``P / 30`` slots, so the normalised Hamming distance between two
+    such strings moves in steps of ``q / 2880`` — e.g. hourly data: ``q = 120``, steps of
+    1/24 = 4.17 %. This decides which error levels real strings can reach at all.
+
+    Parameters
+    ----------
+    bits : array_like
+        ``(n, L)`` or ``(L,)`` 0/1 strings.
+
+    Returns
+    -------
+    int
+        ``q`` in slots (``L`` when no string changes state).
+    """
+    x = np.atleast_2d(as_bits(bits, name="bits"))
+    length = x.shape[1]
+    rows, cols = np.nonzero(np.diff(x.astype(np.int8), axis=1))
+    positions = np.unique(cols + 1)          # slot index where the new state starts
+    return int(np.gcd.reduce(np.concatenate((positions, [length])).astype(np.int64)))
