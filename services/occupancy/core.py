@@ -12,33 +12,15 @@ is unoccupied only if all its 30-s samples are. Every pick is logged with its ac
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
-import numpy as np
-
-from thermalsim.occupancy.injector import OccupancyInjector, build_assignment, eligible_actuals
-from thermalsim.occupancy.pool import OccupancyPool, build_default_pool
+from thermalsim.cache import cache_dir
+from thermalsim.occupancy.injector import OccupancyInjector
+from thermalsim.occupancy.setup import scenario_assignment, scenario_pool
 from thermalsim.protocols import OccupancyActual, OccupancyDayPlan, OccupancyForecast
 from thermalsim.runtime.core import Outbound, ServiceCore
 from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
 
 log = logging.getLogger(__name__)
-
-CACHE_DIR = Path.home() / ".cache" / "thermalsim"
-PAPER_ERROR_LEVELS_PCT = (5.0, 10.0, 15.0, 20.0)
-
-
-def scenario_pool(sc: Scenario) -> OccupancyPool:
-    """The pool a scenario draws from (real strings of the source + calibrated generated ones)."""
-    if sc.occupancy_source == "bundled":
-        return build_default_pool(n_generated_per_source=sc.occupancy_pool_generated // 2, cache_dir=CACHE_DIR)
-    from thermalsim.occupancy.datasets import load_generic_csv
-    from thermalsim.occupancy.pool import select_days
-
-    days = select_days(load_generic_csv(sc.occupancy_source), min_occupied_fraction=1e-9).kept
-    if not days:
-        raise ValueError(f"{sc.occupancy_source}: no usable weekday with occupancy")
-    return OccupancyPool.from_days(days, cache_dir=CACHE_DIR)
 
 
 class OccupancyCore(ServiceCore):
@@ -51,19 +33,10 @@ class OccupancyCore(ServiceCore):
         self.sc = scenario
         self.run_id = run_id
         self.rooms = scenario.rooms
-        pool = scenario_pool(scenario)
-        n_days = scenario.days + scenario.warmup_days
-        actual_indices = None
-        if scenario.occupancy_actuals == "eligible":
-            actual_indices = eligible_actuals(pool, error_levels_pct=PAPER_ERROR_LEVELS_PCT, n_patterns=15,
-                                              tolerance_pct=scenario.occupancy_tolerance_pct)
-            if len(actual_indices) == 0:
-                raise ValueError(f"occupancy: no real string has 15 candidates at every level {PAPER_ERROR_LEVELS_PCT} % "
-                                 f"within ±{scenario.occupancy_tolerance_pct} pp; widen occupancy.tolerance_pct")
-        self.assignment = build_assignment(
-            pool, list(self.rooms), n_days, scenario.occupancy_error_pct, scenario.occupancy_pattern, scenario.seed,
-            tolerance_pct=scenario.occupancy_tolerance_pct, actual_indices=actual_indices,
-        )
+        # pool, actual strings and predictions: thermalsim/occupancy/setup.py (docs/occupancy.md §6)
+        pool = scenario_pool(scenario, cache_dir=cache_dir())
+        log.info("occupancy pool: %s", pool.describe())
+        self.assignment = scenario_assignment(scenario, pool)
         self.injector = OccupancyInjector.from_assignment(self.assignment)
         for pick in self.assignment.picks:
             log.info("occupancy pick: %s", pick)

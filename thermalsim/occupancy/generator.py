@@ -76,6 +76,9 @@ __all__ = [
     "format_statistics",
 ]
 
+#: Day statistics compared between real and generated strings (docs/occupancy.md).
+STATISTICS: tuple[str, ...] = ("transitions", "occupied_fraction", "arrival_h", "departure_h", "absences")
+
 _GEN_START = _dt.date(2001, 1, 1)  # a Monday; generated days get synthetic weekday dates
 
 
@@ -166,6 +169,9 @@ class PageModel:
         Probability that a long absence starts on a working day [-].
     long_absence_mean_days : float
         Mean length of a long absence [days].
+    calibration_note : str
+        How the calibration strings were prepared (e.g. the hold time); part of the
+        generated days' ``source``.
     """
 
     profiles: np.ndarray
@@ -177,6 +183,7 @@ class PageModel:
     observed_changes_per_day: float
     long_absence_prob: float = 0.0
     long_absence_mean_days: float = 5.0
+    calibration_note: str = ""
 
     def __post_init__(self) -> None:
         prof = np.array(self.profiles, dtype=np.float64, ndmin=2)
@@ -291,8 +298,9 @@ class PageModel:
                 absent = remaining > 0
                 bits[absent, d, :] = 0
                 remaining[absent] -= 1
+        note = f" ({self.calibration_note})" if self.calibration_note else ""
         source = (
-            f"generated:{self.label} calibrated on {'+'.join(self.sources)} "
+            f"generated:{self.label} calibrated on {'+'.join(self.sources)}{note} "
             f"{_describe_seed(rng)}"
         )
         day = start_date
@@ -330,6 +338,7 @@ def fit_page_model(
     smoothing_window_s: float = 1800.0,
     long_absence_prob: float = 0.0,
     long_absence_mean_days: float = 5.0,
+    calibration_note: str = "",
 ) -> PageModel:
     """Fit a :class:`PageModel` to real occupancy strings (see the module docstring).
 
@@ -348,6 +357,9 @@ def fit_page_model(
         of 30-s slots. 0 disables smoothing.
     long_absence_prob, long_absence_mean_days : float
         Long-absence parameters (not estimated; see the module docstring).
+    calibration_note : str
+        How the calibration strings were prepared (e.g. ``"hold 1200 s"``); recorded in
+        every generated day's ``source``.
 
     Returns
     -------
@@ -400,6 +412,7 @@ def fit_page_model(
         observed_changes_per_day=observed,
         long_absence_prob=long_absence_prob,
         long_absence_mean_days=long_absence_mean_days,
+        calibration_note=calibration_note,
     )
 
 
@@ -422,7 +435,8 @@ def day_statistics(bits: np.ndarray, *, min_absence_s: float = 0.0) -> dict[str,
         ``arrival_h``: start of the first occupied slot [h after midnight], NaN on
         empty days; ``departure_h``: end of the last occupied slot [h], NaN on empty
         days; ``occupied_fraction``: occupied share of the 24 h [-]; ``absences``:
-        runs of zeros between arrival and departure of at least ``min_absence_s``.
+        runs of zeros between arrival and departure of at least ``min_absence_s``;
+        ``transitions``: state changes (0->1 and 1->0) in the day [-].
     """
     x = np.asarray(bits).astype(np.int8)
     if x.ndim != 2:
@@ -459,6 +473,7 @@ def day_statistics(bits: np.ndarray, *, min_absence_s: float = 0.0) -> dict[str,
         "departure_h": departure,
         "occupied_fraction": x.mean(axis=1),
         "absences": absences.astype(np.float64),
+        "transitions": np.abs(d).sum(axis=1).astype(np.float64),
     }
 
 
@@ -481,8 +496,8 @@ def compare_statistics(
     -------
     dict
         ``{metric: {"real_mean", "real_std", "real_n", "generated_mean",
-        "generated_std", "generated_n"}}`` for metrics ``arrival_h``, ``departure_h``,
-        ``occupied_fraction``, ``absences``. Standard deviations are sample (ddof=1);
+        "generated_std", "generated_n"}}`` for metrics ``transitions``, ``arrival_h``,
+        ``departure_h``, ``occupied_fraction``, ``absences``. Standard deviations are sample (ddof=1);
         arrival and departure use only days with occupancy (``*_n`` says how many).
     """
 
@@ -496,7 +511,7 @@ def compare_statistics(
         "real": day_statistics(as_array(real), min_absence_s=min_absence_s),
         "generated": day_statistics(as_array(generated), min_absence_s=min_absence_s),
     }
-    for metric in ("arrival_h", "departure_h", "occupied_fraction", "absences"):
+    for metric in STATISTICS:
         row: dict[str, float] = {}
         for name, s in stats.items():
             v = s[metric][~np.isnan(s[metric])]
@@ -510,6 +525,7 @@ def compare_statistics(
 def format_statistics(stats: dict[str, dict[str, float]]) -> str:
     """A :func:`compare_statistics` result as a Markdown table."""
     labels = {
+        "transitions": "transitions per day [-]",
         "arrival_h": "arrival [h]",
         "departure_h": "departure [h]",
         "occupied_fraction": "occupied fraction [-]",

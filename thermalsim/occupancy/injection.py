@@ -96,8 +96,9 @@ class NoCandidateError(LookupError):
         where = f" for {context}" if context else ""
         super().__init__(
             f"{n_candidates} pool string(s) at {error_pct:g} % ± {tolerance_pct:g} pp from the "
-            f"reference{where}, {needed} needed; grow the pool, widen tolerance_pct, or pass "
-            "replace=True to allow repeated picks"
+            f"reference{where}, {needed} needed; grow the pool (occupancy.pool = \"real+generated\", "
+            "occupancy.pool_generated), widen occupancy.tolerance_pct, or set occupancy.replace = true "
+            "to allow repeated picks (`thermalsim validate` shows the candidates per level)"
         )
 
 
