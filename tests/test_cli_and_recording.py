@@ -86,7 +86,7 @@ kind = "schedule"
 
 def test_bad_scenario_exits_2_naming_file_and_field(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[run]\nname = "x"\nstart_date = 2016-01-15\nseason = "winter"\n[weather]\nsource = "x"\n'
+    bad.write_text('[run]\nname = "x"\nstart_date = 2016-01-15\nseason = "winter"\n[weather]\nsource = "kitchener-waterloo-2016-01"\n'
                    '[controller]\nkind = "magic"\n')
     proc = subprocess.run([sys.executable, "-m", "thermalsim", "run", str(bad), "--in-process"], capture_output=True,
                           text=True)

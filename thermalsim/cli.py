@@ -1,11 +1,19 @@
-"""``thermalsim`` command line: run, replay, export, validate, calibrate, sweep."""
+"""``thermalsim`` command line: run, replay, export-json, validate, cache, calibrate, sweep, claims.
+
+Every command exits with a code of the one table in docs/exit-codes.md
+(``thermalsim/exitcodes.py``) and prints errors as one line naming the file, line or field;
+no Python traceback reaches the user (``--log-level DEBUG`` logs it for a bug report).
+``--log-level`` is accepted before or after the command.
+"""
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import logging
 import sys
 from pathlib import Path
+from typing import Callable, TextIO
 
 from thermalsim.building import ConfigError
 from thermalsim.exitcodes import ExitCode
@@ -13,8 +21,14 @@ from thermalsim.outputs import OutputError
 
 log = logging.getLogger("thermalsim")
 
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 
-def _print_kpis(kpis: dict, stream=None) -> None:
+
+class IncompleteRecordingError(ValueError):
+    """A recording that did not finish (truncated, aborted, interrupted) given without --allow-incomplete."""
+
+
+def _print_kpis(kpis: dict, stream: TextIO | None = None) -> None:
     stream = stream or sys.stdout
     def g(key: str) -> str:
         v = kpis.get(key)
@@ -28,13 +42,24 @@ def _print_kpis(kpis: dict, stream=None) -> None:
         print("  per room  " + ", ".join(f"{r} {g('disc_pct_' + r)}" for r in rooms), file=stream)
 
 
-def _analyse(mcap: Path, out_dir: Path | None) -> dict:
+def _incomplete_reason(run: object) -> str:
+    n_ticks = int(getattr(run, "n_ticks", 0))
+    planned = int(getattr(run, "metadata", {}).get("n_ticks", n_ticks))
+    return f"it holds {n_ticks} of {planned} ticks and did not finish normally (truncated, aborted or interrupted)"
+
+
+def _analyse(mcap: Path, out_dir: Path | None, *, allow_incomplete: bool = False) -> dict:
     import numpy as np
 
     from thermalsim.analysis import report
     from thermalsim.recording.reader import load_run
 
     run = load_run(mcap)
+    if not run.complete and not allow_incomplete:
+        raise IncompleteRecordingError(
+            f"{mcap}: incomplete recording: {_incomplete_reason(run)}; metrics of a partial run are not "
+            "comparable. Pass --allow-incomplete to analyse the recorded ticks anyway (kpis.json then says "
+            "\"complete\": false)")
     target = out_dir or mcap.with_suffix("")
     kpis = report(run, target)
     if run.predicted_occupied is not None and run.n_ticks:
@@ -49,28 +74,30 @@ def _analyse(mcap: Path, out_dir: Path | None) -> dict:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from thermalsim.preflight import preflight
     from thermalsim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     out_dir = Path(args.out or sc.output_dir)
+    # every check before anything starts: a bad input never spawns a process or leaves a file
+    preflight(sc, out_dir, create_output=True, emit=log.info)
     scenario_path = str(Path(sc.path))
     if args.in_process:
         from thermalsim.runtime.inprocess import run_inprocess
 
         mcap = run_inprocess(sc, out_dir / f"{sc.run_id}.mcap", progress=not args.no_progress)
-        code, procs = 0, 1
+        code = 0
     else:
-        from thermalsim.deploy.launch import Launcher, validate_inputs
+        from thermalsim.deploy.launch import Launcher
 
-        validate_inputs(sc)
         res = Launcher(sc, scenario_path, out_dir, progress=not args.no_progress, log_level=args.log_level).run()
         if res.exit_code != 0:
             print(f"run failed: {res.message}", file=sys.stderr)
             if res.mcap_path:
                 print(f"partial recording: {res.mcap_path}", file=sys.stderr)
             return res.exit_code
-        mcap, code, procs = res.mcap_path, 0, len(res.processes)
-        print(f"{procs} processes, {res.wall_s:.1f} s wall")
+        mcap, code = res.mcap_path, 0
+        print(f"{len(res.processes)} processes, {res.wall_s:.1f} s wall")
     print(f"recording   {mcap}")
     kpis = _analyse(Path(mcap), None)
     print(f"scenario    {sc.name} ({sc.start_date}, {sc.season}, controller={sc.controller}, "
@@ -81,7 +108,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     mcap = Path(args.recording)
-    kpis = _analyse(mcap, Path(args.out) if args.out else None)
+    kpis = _analyse(mcap, Path(args.out) if args.out else None, allow_incomplete=args.allow_incomplete)
     _print_kpis(kpis)
     if args.json:
         print(json.dumps(kpis, indent=2, sort_keys=True))
@@ -91,30 +118,77 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     from thermalsim.recording.export import export_json_mcap
 
-    n = export_json_mcap(args.recording, args.output)
-    print(f"wrote {n} JSON messages to {args.output}")
+    res = export_json_mcap(args.recording, args.output, allow_incomplete=args.allow_incomplete)
+    if not res.source_complete:
+        print(f"WARNING: {args.recording} is an incomplete recording; exported the {res.n_messages} messages "
+              "that could be read (the copy's 'export' metadata says source_complete=false)", file=sys.stderr)
+    print(f"wrote {res.n_messages} JSON messages to {args.output}")
     return 0
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from thermalsim.deploy.launch import validate_inputs
+    from thermalsim.preflight import preflight
     from thermalsim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
-    validate_inputs(sc)
+    out_dir = Path(args.out or sc.output_dir)
+    print(f"scenario    {sc.path}")
+    preflight(sc, out_dir, create_output=False, emit=print)
     print(f"{sc.path}: OK ({sc.days} day(s) from {sc.start_date}, {sc.n_ticks} ticks, {len(sc.rooms)} rooms, "
-          f"controller {sc.controller})")
+          f"controller {sc.controller}, occupancy error {sc.occupancy_error_pct:g} %)")
     return 0
+
+
+def cmd_cache(args: argparse.Namespace) -> int:
+    from thermalsim.cache import cache_dir, cache_entries, clear_cache, format_bytes
+
+    root = cache_dir()
+    if args.action == "path":
+        print(root)
+        return 0
+    if args.action == "clear":
+        n, size = clear_cache(root)
+        print(f"removed {n} file(s), {format_bytes(size)}, from {root}")
+        return 0
+    entries = cache_entries(root)
+    total = sum(e.size_bytes for e in entries)
+    print(f"cache       {root}")
+    print(f"size        {format_bytes(total)} in {len(entries)} file(s)"
+          + ("" if entries else " (nothing cached yet)"))
+    for e in entries[:10]:
+        print(f"  {format_bytes(e.size_bytes):>9}  {e.path.relative_to(root)}")
+    if len(entries) > 10:
+        print(f"  ... and {len(entries) - 10} more")
+    if entries:
+        print("clear it with: thermalsim cache clear (everything in it is rebuilt on demand)")
+    return 0
+
+
+def _log_level(text: str) -> str:
+    level = text.upper()
+    if level not in LOG_LEVELS:
+        raise argparse.ArgumentTypeError(f"must be one of {', '.join(LOG_LEVELS)}, got {text!r}")
+    return level
+
+
+def _version() -> str:
+    from thermalsim import __version__
+
+    return f"thermalsim {__version__}"
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="thermalsim", description=(
         "ThermalSim: building-HVAC co-simulation over Zenoh - occupancy prediction errors, MPC and "
-        "personal comfort systems (after Jain et al., Energy Informatics 2018)."))
-    p.add_argument("--log-level", default="WARNING", help="logging level of this command (default WARNING)")
-    sub = p.add_subparsers(dest="command", required=True)
+        "personal comfort systems (after Jain et al., Energy Informatics 2018). Exit codes: docs/exit-codes.md."))
+    p.add_argument("--version", action="version", version=_version(), help="print the version and exit")
+    p.add_argument("--log-level", type=_log_level, default="WARNING",
+                   help=f"logging level ({', '.join(LOG_LEVELS)}; default WARNING); also accepted after the command")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    r = sub.add_parser("run", help="run a scenario (every service its own process over Zenoh)")
+    r = sub.add_parser("run", help="run a scenario (every service its own process over Zenoh)",
+                       description="Check the scenario and its data (as 'validate' does), then run it: every service "
+                                   "its own OS process over Zenoh on loopback (default) or all in this process.")
     r.add_argument("scenario", help="scenario TOML path or bundled name (winter-day, summer-day, ...)")
     r.add_argument("--out", help="output folder (default: the scenario's [output] dir, 'runs')")
     r.add_argument("--in-process", action="store_true", help="run all services in this process (same results)")
@@ -122,54 +196,89 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     rp = sub.add_parser("replay", help="re-analyse a recording (MCAP) into metrics, CSV and a plot")
-    rp.add_argument("recording")
+    rp.add_argument("recording", help="the run's .mcap file")
     rp.add_argument("--out", help="folder for kpis.json, timeseries.csv and plot.png (default: next to the file)")
     rp.add_argument("--json", action="store_true", help="also print every KPI as JSON")
+    rp.add_argument("--allow-incomplete", action="store_true",
+                    help="analyse a truncated, aborted or interrupted recording (default: refuse, exit 2)")
     rp.set_defaults(func=cmd_replay)
 
     e = sub.add_parser("export-json", help="copy a recording as JSON-encoded MCAP (Foxglove/Lichtblick)")
-    e.add_argument("recording")
-    e.add_argument("output")
+    e.add_argument("recording", help="the run's .mcap file (msgpack messages)")
+    e.add_argument("output", help="the .mcap file to write (JSON messages); written atomically")
+    e.add_argument("--allow-incomplete", action="store_true",
+                   help="export what can be read of a truncated or aborted recording (default: refuse, exit 2)")
     e.set_defaults(func=cmd_export)
 
-    v = sub.add_parser("validate", help="check a scenario and its inputs (weather coverage, occupancy) without running")
-    v.add_argument("scenario")
+    v = sub.add_parser("validate", help="check a scenario and its inputs without running (everything run checks first)",
+                       description="Load the scenario and check everything 'run' would fail on, without starting "
+                                   "anything: output folder, weather coverage, the occupancy source and the "
+                                   "candidates for the injected error (per error level: how many days have enough, "
+                                   "and why not), and the controller options.")
+    v.add_argument("scenario", help="scenario TOML path or bundled name")
+    v.add_argument("--out", help="output folder the run would use (default: the scenario's [output] dir)")
     v.set_defaults(func=cmd_validate)
 
-    try:
-        from thermalsim.calibrate.cli import add_parser as add_calibrate
-    except ImportError:  # pragma: no cover - calibrate is part of the package
-        add_calibrate = None
-    if add_calibrate is not None:
-        add_calibrate(sub)
-    try:
-        from thermalsim.campaign.cli import add_parser as add_sweep
-    except ImportError:
-        add_sweep = None
-    if add_sweep is not None:
-        add_sweep(sub)
+    c = sub.add_parser("cache", help="show the size of the on-disk cache (error matrices) or clear it",
+                       description="The cache (~/.cache/thermalsim, or $THERMALSIM_CACHE_DIR / $XDG_CACHE_HOME) holds "
+                                   "error matrices of occupancy pools; everything in it is rebuilt on demand.")
+    c.add_argument("action", nargs="?", choices=("info", "clear", "path"), default="info",
+                   help="info (default): size and largest files; clear: delete everything; path: print the folder")
+    c.set_defaults(func=cmd_cache)
+
+    from thermalsim.calibrate.cli import add_parser as add_calibrate
+    from thermalsim.campaign.cli import add_parser as add_sweep
+
+    add_calibrate(sub)
+    add_sweep(sub)
+    for sp in sub.choices.values():
+        sp.add_argument("--log-level", type=_log_level, default=argparse.SUPPRESS,
+                        help=f"logging level ({', '.join(LOG_LEVELS)}; default WARNING)")
     return p
+
+
+def _error(message: str, code: ExitCode) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return int(code)
+
+
+def _handled(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """Run a command; every exception becomes one line on stderr and a code of the table."""
+    from thermalsim.occupancy.injection import NoCandidateError
+
+    try:
+        return int(func(args) or 0)
+    except OutputError as exc:                 # disk full, unwritable folder: names the path
+        return _error(str(exc), ExitCode.OUTPUT_ERROR)
+    except ConfigError as exc:
+        return _error(str(exc), ExitCode.BAD_INPUT)
+    except NoCandidateError as exc:
+        return _error(f"occupancy error injection: {exc}", ExitCode.BAD_INPUT)
+    except (ValueError, LookupError) as exc:   # data errors (weather gaps, occupancy files, recordings, ...)
+        return _error(str(exc), ExitCode.BAD_INPUT)
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError) as exc:
+        name = exc.filename or ""
+        return _error(f"{name}: {exc.strerror or exc}" if name else str(exc), ExitCode.BAD_INPUT)
+    except OSError as exc:
+        if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT):
+            return _error(f"{exc.filename or ''}: {exc.strerror}", ExitCode.OUTPUT_ERROR)
+        log.debug("OS error", exc_info=True)
+        return _error(f"{type(exc).__name__}: {exc}", ExitCode.FAULT)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return int(ExitCode.INTERRUPTED)
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: a bug, reported without a traceback
+        log.debug("internal error", exc_info=True)
+        return _error(f"internal error ({type(exc).__name__}: {exc}); rerun with --log-level DEBUG for the "
+                      "traceback and report it", ExitCode.FAULT)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.WARNING),
+    logging.basicConfig(level=getattr(logging, args.log_level, logging.WARNING),
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    try:
-        return int(args.func(args) or 0)
-    except OutputError as exc:                 # disk full, unwritable folder: names the path
-        print(f"error: {exc}", file=sys.stderr)
-        return ExitCode.OUTPUT_ERROR
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return ExitCode.BAD_INPUT
-    except (ValueError, LookupError) as exc:   # data errors (weather gaps, occupancy files, no candidate, ...)
-        print(f"error: {exc}", file=sys.stderr)
-        return ExitCode.BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return ExitCode.INTERRUPTED
+    return _handled(args.func, args)
 
 
 if __name__ == "__main__":

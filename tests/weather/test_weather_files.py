@@ -116,8 +116,8 @@ def test_bundled_weather_accepts_a_path_and_sniffs_the_format(tmp_path):
         load_weather_file(tmp_path / "junk.dat")
     with pytest.raises(ValueError, match="unknown bundled weather"):
         bundled_weather("kitchener-2016")
-    with pytest.raises(FileNotFoundError):
-        bundled_weather(tmp_path / "absent.csv")
+    with pytest.raises(WeatherFileError, match="absent.csv.*no such weather file"):
+        bundled_weather(tmp_path / "absent.csv")   # a ValueError naming the file, never a bare FileNotFoundError
 
 
 # --------------------------------------------------------------------------------------------

@@ -26,7 +26,32 @@ log = logging.getLogger(__name__)
 
 
 class RecordingError(ValueError):
-    pass
+    """A file is not a readable ThermalSim recording; the message names the file and says why."""
+
+
+#: the 8 bytes every MCAP file starts with (MCAP specification, "Magic")
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _check_file(p: Path) -> None:
+    if not p.exists():
+        raise RecordingError(f"{p}: no such recording")
+    if p.is_dir():
+        raise RecordingError(f"{p}: is a folder, not an MCAP recording")
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise RecordingError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if not head:
+        raise RecordingError(f"{p}: empty file (0 bytes), not an MCAP recording")
+    if head != MCAP_MAGIC[: len(head)] or len(head) < len(MCAP_MAGIC):
+        raise RecordingError(f"{p}: not an MCAP recording (the file does not start with the MCAP magic bytes)")
+
+
+def recording_is_complete(meta: dict[str, dict[str, str]], finished: bool) -> bool:
+    """True if the writer finished the file and the run's status record says 'complete'."""
+    return finished and meta.get("run_status", {}).get("status") == "complete"
 
 
 @dataclass(frozen=True)
@@ -51,8 +76,7 @@ def _iter_stream(path: Path) -> Iterator[Any]:
 def read_recording(path: str | Path) -> tuple[list[RecordedMessage], dict[str, dict[str, str]], bool]:
     """(messages in file order, metadata by name, file_was_finished)."""
     p = Path(path)
-    if not p.exists():
-        raise RecordingError(f"{p}: no such recording")
+    _check_file(p)
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
     out: list[RecordedMessage] = []
@@ -120,10 +144,14 @@ def load_run(path: str | Path) -> RunData:
     run_meta = meta.get("run", {})
     if not run_meta:
         raise RecordingError(f"{path}: no 'run' metadata record; not a ThermalSim recording")
-    scenario_doc = tomllib.loads(run_meta.get("scenario_toml", ""))
-    room_ids = tuple(json.loads(run_meta["room_ids"]))
-    n_ticks = int(run_meta["n_ticks"])
-    tick_s = int(run_meta["tick_s"])
+    try:
+        scenario_doc = tomllib.loads(run_meta.get("scenario_toml", ""))
+        room_ids = tuple(json.loads(run_meta["room_ids"]))
+        n_ticks = int(run_meta["n_ticks"])
+        tick_s = int(run_meta["tick_s"])
+        float(run_meta["t_low_c"]), float(run_meta["t_high_c"]), run_meta["season"], run_meta["run_id"]
+    except (KeyError, ValueError, tomllib.TOMLDecodeError) as exc:
+        raise RecordingError(f"{path}: malformed 'run' metadata record ({type(exc).__name__}: {exc})") from None
     nr = len(room_ids)
     types = message_types()
 
@@ -175,7 +203,7 @@ def load_run(path: str | Path) -> RunData:
             status.append((k, msg.status, msg.comfort_slack_k))
         elif m.schema == "thermalsim.ErrorReport":
             errors.append((k, msg.topic, msg.reason))
-    complete = finished and meta.get("run_status", {}).get("status") == "complete" and last_tick == n_ticks - 1
+    complete = recording_is_complete(meta, finished) and last_tick == n_ticks - 1
     n_valid = last_tick + 1
     if n_valid < n_ticks:
         log.warning("%s: recording has %d of %d ticks; analysing the complete ones", path, n_valid, n_ticks)

@@ -531,6 +531,9 @@ def bundled_weather(name: str | os.PathLike[str]) -> HourlyWeather:
     p = Path(key)
     if p.suffix or os.sep in key or "/" in key:
         if not p.exists():
-            raise FileNotFoundError(f"weather file {key!r} does not exist")
+            raise WeatherFileError(key, None, None, "no such weather file (an ECCC hourly CSV or an EPW file)")
+        if p.is_dir():
+            raise WeatherFileError(key, None, None, "is a folder, not a weather file")
         return load_weather_file(p)
-    raise ValueError(f"unknown bundled weather {key!r}; known: {sorted(BUNDLED_WEATHER)} (or give a file path)")
+    raise WeatherFileError(key, None, None,
+                           f"unknown bundled weather; known: {sorted(BUNDLED_WEATHER)} (or give a file path)")
