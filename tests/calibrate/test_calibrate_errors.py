@@ -164,7 +164,10 @@ def test_cli_prints_the_error_and_exits_non_zero(tmp_path: Path, capsys: pytest.
     err = capsys.readouterr().err
     assert code == 2 and "error:" in err and "room.csv" in err and "column 'room'" in err and "line 7" in err
     assert not (tmp_path / "out").exists()
+    # a declared step finer than the file's (15 min on hourly data) is refused, not interpolated
     code = calibrate_main(["--csv", str(tmp_path / "room.csv"), "--timestamp-col", "time", "--room-col", "room",
-                           "--outdoor-col", "outdoor", "--out", str(tmp_path / "out2"), "--log-level", "ERROR"])
+                           "--outdoor-col", "outdoor", "--time-step-s", "900", "--out", str(tmp_path / "out2"),
+                           "--log-level", "ERROR"])
     err = capsys.readouterr().err
-    assert code == 2 and "time_step_s" in err and "--time-step-s" in err
+    assert code == 2 and "time_step_s = 900 s" in err and "3600 s apart" in err and "--time-step-s" in err
+    assert not (tmp_path / "out2").exists()

@@ -15,7 +15,17 @@ from pathlib import Path
 from typing import Any
 
 from thermalsim.calibrate.errors import CalibrationDataError
-from thermalsim.calibrate.mapping import EXAMPLE_MAPPING, HEATING_KINDS, CsvMapping, bundled_data_dir, mapping_from_dict
+from thermalsim.exitcodes import ExitCode
+from thermalsim.outputs import OutputError
+from thermalsim.calibrate.mapping import (
+    EXAMPLE_MAPPING,
+    HEATING_KINDS,
+    CsvMapping,
+    bundled_data_dir,
+    mapping_from_dict,
+    validate_bounds,
+)
+from thermalsim.calibrate.report import at_bound_notes, step_label
 from thermalsim.calibrate.pipeline import CalibrationOptions, run_calibration
 
 log = logging.getLogger(__name__)
@@ -41,9 +51,16 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     io = c.add_argument_group("input mapping (a TOML --mapping, or flags; flags override the mapping)")
     io.add_argument("--mapping", help="column-mapping TOML (format: docs/calibration.md)")
     io.add_argument("--csv", help="CSV file (overrides the mapping's csv.path)")
-    io.add_argument("--timestamp-col", help="timestamp column")
-    io.add_argument("--timestamp-format", help="strptime format of the timestamps (default ISO 8601)")
-    io.add_argument("--time-step-s", type=float, help="sampling step of the file [s] (required, never inferred)")
+    io.add_argument("--timestamp-col", help="timestamp column (default: the first column; '' = the column with an "
+                                            "empty header)")
+    io.add_argument("--timestamp-format",
+                    help="strptime format of the timestamps (default YYYY-MM-DD HH:MM[:SS], zero padding optional, "
+                         "UTC offsets allowed)")
+    io.add_argument("--timezone", help="the building's time zone (IANA name such as Europe/Brussels, or +01:00); "
+                                       "timestamps with UTC offsets are converted to it (required if they carry any)")
+    io.add_argument("--time-step-s", type=float,
+                    help="sampling step of the file [s] (default: detected, the median timestamp step; a step finer "
+                         "than the file's is refused)")
     io.add_argument("--resample-s", type=float, help="calibrate at this step [s] (block mean; multiple of the step)")
     io.add_argument("--encoding", help="file encoding (default utf-8)")
     io.add_argument("--delimiter", help="field separator (default ',')")
@@ -69,6 +86,9 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     m.add_argument("--plant-tau-s", type=float, default=30.0, help="plant tick the model is stepped at [s] (default 30)")
     m.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE",
                    help="hold a parameter fixed (repeatable); replaces the default anchor alpha_ex_kw_k=0.048")
+    m.add_argument("--bound", action="append", default=[], metavar="NAME=LO:HI",
+                   help="box bounds of a fitted parameter (repeatable; over the mapping's [bounds] and the defaults "
+                        "in docs/calibration.md), e.g. alpha_ex_kw_k=0.001:5")
     m.add_argument("--no-anchor", action="store_true", help="fit every parameter (shows the scale non-identifiability)")
     m.add_argument("--no-two-region", action="store_true", help="skip the two-region identifiability analysis")
     m.add_argument("--sensor", choices=("t_un", "t_oc"), default="t_un",
@@ -112,6 +132,7 @@ def build_mapping(args: argparse.Namespace) -> CsvMapping:
     _set(doc, "csv", "path", csv_path)
     _set(doc, "csv", "timestamp_column", args.timestamp_col)
     _set(doc, "csv", "timestamp_format", args.timestamp_format)
+    _set(doc, "csv", "timezone", args.timezone)
     _set(doc, "csv", "time_step_s", args.time_step_s)
     _set(doc, "csv", "resample_s", args.resample_s)
     _set(doc, "csv", "encoding", args.encoding)
@@ -163,6 +184,21 @@ def _parse_fixed(items: list[str]) -> dict[str, float]:
     return out
 
 
+def _parse_bounds(items: list[str]) -> dict[str, tuple[float, float]]:
+    out: dict[str, list[float]] = {}
+    for it in items:
+        name, sep, rng = it.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        try:
+            if not (sep and sep2):
+                raise ValueError
+            out[name.strip()] = [float(lo), float(hi)]
+        except ValueError:
+            raise CalibrationDataError("<command line>", "--bound", f"expected NAME=LO:HI with two numbers, got {it!r}",
+                                       what="option") from None
+    return validate_bounds(out, "<command line>", field_prefix="--bound")
+
+
 def _command_line() -> str:
     """'thermalsim calibrate <the options given>' reconstructed from sys.argv (for the report)."""
     argv = list(sys.argv[1:])
@@ -172,7 +208,8 @@ def _command_line() -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``thermalsim calibrate``; returns the exit code (0 ok, 2 unusable data or options)."""
+    """Run ``thermalsim calibrate``; returns the exit code (0 ok, 2 unusable data or options, 4 output not
+    writable; docs/exit-codes.md)."""
     try:
         mapping = build_mapping(args)
         fixed: dict[str, float] | None = _parse_fixed(args.fix) if args.fix else None
@@ -182,17 +219,24 @@ def run(args: argparse.Namespace) -> int:
             p=args.p, n_folds=args.folds, exhaustive=args.exhaustive, seed=args.seed, n_boot=args.bootstrap,
             plant_tau_s=args.plant_tau_s, fixed=fixed, two_region=not args.no_two_region, sensor=args.sensor,
             compare_solar=not args.no_compare_solar, room_id=args.room_id, building_name=args.building_name,
-            progress=not args.no_progress, command=_command_line(),
+            progress=not args.no_progress, command=_command_line(), bounds=_parse_bounds(args.bound) or None,
         )
         out = run_calibration(mapping, Path(args.out), opts)
     except CalibrationDataError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
     except ValueError as exc:   # bad option combinations (e.g. unknown --fix name, plant tick)
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return ExitCode.BAD_INPUT
+    except OutputError as exc:  # the output folder is not writable, disk full: names the path
+        print(f"error: {exc}", file=sys.stderr)
+        return ExitCode.OUTPUT_ERROR
     cv, f = out.cv, out.fit
-    print(f"data        {out.data.source}: {out.data.n_days} days used, {len(out.data.dropped)} dropped")
+    d = out.data
+    how = "detected from the timestamps" if d.step_detected else "declared"
+    resampled = f", calibrated at {d.step_s:g} s" if d.step_s != d.file_step_s else ""
+    print(f"data        {d.source}: {d.n_days} days used, {len(d.dropped)} dropped; sampled every "
+          f"{d.file_step_s:g} s ({how}){resampled}")
     print(f"leave-{cv.p}-out  RMSE {cv.mean_rmse_c:.3f} K (sigma {cv.sd_rmse_c:.3f} K) over {len(cv.folds)} of "
           f"{cv.n_combinations} folds; per day {cv.day_mean_rmse_c:.3f} K (sigma {cv.day_sd_rmse_c:.3f} K)")
     print(f"baseline    persistence {cv.persistence_mean_rmse_c:.3f} K; paper 1.52 K (sigma 0.18 K)")
@@ -202,6 +246,10 @@ def run(args: argparse.Namespace) -> int:
         unc = "" if e.fixed else f" ± {e.se:.3g} (SE)" + (f", bootstrap [{e.boot_low:.4g}, {e.boot_high:.4g}]"
                                                          if e.boot_low == e.boot_low else "")
         print(f"  {e.name:18s} {e.value:12.5g} {e.unit:5s}{unc}  [{e.status}]")
+    print(f"  (training fit: free-run RMSE {f.rmse_c:.3f} K; one-step-ahead ({step_label(d.step_s)}) RMSE "
+          f"{f.one_step_rmse_c:.3f} K, shown only as a contrast)")
+    for note in at_bound_notes(f):
+        print(f"WARNING: {note}", file=sys.stderr)
     if out.two_region is not None:
         st = {n: out.two_region.estimate(n).status for n in ("c_oc_kj_k", "alpha_in_kw_k")}
         print(f"two-region  {', '.join(f'{k}: {v}' for k, v in st.items())}")

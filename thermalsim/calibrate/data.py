@@ -4,9 +4,14 @@ Pipeline (each step logged; every refusal raises :class:`CalibrationDataError` n
 file, the column and the 1-based file line numbers, the header being line 1):
 
 1. read the CSV as text; the mapped columns must exist;
-2. parse the timestamp column (``timestamp_format`` or ISO 8601); timestamps must be
-   strictly increasing and every step a whole multiple of ``time_step_s`` (larger steps are
-   missing rows and become gaps; anything else is an irregular timestamp and is refused);
+2. parse the timestamp column (default the first column; ``timestamp_format``, else
+   ``YYYY-MM-DD HH:MM[:SS]`` with or without zero padding, see :mod:`thermalsim.timeparse`);
+   timestamps with a UTC offset are converted to the building's ``timezone`` (required
+   then; offsets are never dropped). Timestamps must be strictly increasing. The sampling
+   step is the median timestamp step unless ``time_step_s`` declares it; a declared step
+   finer than the file's is refused (most grid rows would be invented by interpolation).
+   Every step must be a whole multiple of it (larger steps are missing rows and become
+   gaps; anything else is an irregular timestamp and is refused);
 3. convert the mapped columns to numbers (empty cells and ``nan``/``NA``/``null`` are missing;
    any other non-numeric text is refused with its line numbers) and to internal units
    (degC, kW, kW/m^2, fraction);
@@ -33,6 +38,7 @@ import pandas as pd
 
 from thermalsim.calibrate.errors import CalibrationDataError, format_lines
 from thermalsim.calibrate.mapping import CsvMapping, to_celsius, to_fraction, to_kw, to_kw_m2
+from thermalsim.timeparse import TimestampError, parse_timestamp, parse_timezone, to_local
 
 log = logging.getLogger(__name__)
 
@@ -70,6 +76,8 @@ class CalibrationData:
     solar_enabled: bool = False
     has_occupancy: bool = False
     dropped: tuple[tuple[str, str], ...] = ()
+    file_step_s: float = 0.0              # sampling step of the file [s] (before resampling)
+    step_detected: bool = False           # file_step_s was detected from the timestamps, not declared
 
     @property
     def n_days(self) -> int:
@@ -129,7 +137,31 @@ class CalibrationData:
 # ----------------------------------------------------------------------------- reading
 
 
-def _read_text_table(m: CsvMapping) -> pd.DataFrame:
+def _resolve_timestamp_column(df: pd.DataFrame, m: CsvMapping) -> CsvMapping:
+    """The mapping with its timestamp column named: default the first column; "" = the unnamed one.
+
+    pandas names a column with an empty header (an exported index) ``"Unnamed: <i>"``; the
+    user should not have to know that.
+    """
+    cols = list(df.columns)
+    if m.timestamp_column is None:
+        col = cols[0]
+        log.info("%s: timestamps from the first column %r (csv.timestamp_column not set)", m.path, col)
+    elif m.timestamp_column == "" or m.timestamp_column.startswith("Unnamed: "):
+        unnamed = [c for c in cols if str(c).startswith("Unnamed: ")]
+        if m.timestamp_column in unnamed:
+            col = m.timestamp_column
+        elif m.timestamp_column == "" and unnamed:
+            col = unnamed[0]
+        else:
+            raise CalibrationDataError(m.path, "", "csv.timestamp_column = \"\" means the column with an empty "
+                                       f"header, but every column has a name: {cols}", what="field")
+    else:
+        return m
+    return dataclasses.replace(m, timestamp_column=col)
+
+
+def _read_text_table(m: CsvMapping) -> tuple[pd.DataFrame, CsvMapping]:
     p = m.path
     if not p.is_file():
         raise CalibrationDataError(p, "", "file not found" + (f" (mapping {m.source})" if m.source != "<memory>" else ""))
@@ -145,6 +177,7 @@ def _read_text_table(m: CsvMapping) -> pd.DataFrame:
         raise CalibrationDataError(p, "", f"malformed CSV: {exc}") from None
     if len(df) < 2:
         raise CalibrationDataError(p, "", f"only {len(df)} data row(s): too short to calibrate", lines=range(2, 2 + len(df)))
+    m = _resolve_timestamp_column(df, m)
     missing = [(role, c) for role, c in m.used_columns().items() if c not in df.columns]
     if missing:
         role, col = missing[0]
@@ -152,26 +185,64 @@ def _read_text_table(m: CsvMapping) -> pd.DataFrame:
         hint = f"; did you mean {close}?" if close else f"; columns in the file: {list(df.columns)}"
         more = f" (also missing: {[c for _, c in missing[1:]]})" if len(missing) > 1 else ""
         raise CalibrationDataError(p, col, f"not found in the file (mapped as {role} in {m.source}){more}{hint}")
-    return df
+    return df, m
 
 
-def _parse_timestamps(df: pd.DataFrame, m: CsvMapping) -> pd.DatetimeIndex:
-    col = m.timestamp_column
-    raw = df[col].str.strip()
-    try:
-        ts = pd.to_datetime(raw, format=m.timestamp_format or "ISO8601", errors="coerce")
-    except (ValueError, TypeError) as exc:  # mixed time zones etc.
-        raise CalibrationDataError(m.path, col, f"cannot parse timestamps: {exc}") from None
-    bad = np.flatnonzero(ts.isna().to_numpy())
-    if bad.size:
+def _parse_stamps_default(raw: pd.Series, m: CsvMapping, col: str) -> pd.DatetimeIndex:
+    """Timestamps in the default format (thermalsim.timeparse), converted to local time."""
+    stamps: list = []
+    bad: list[int] = []
+    for i, text in enumerate(raw.tolist()):
+        try:
+            stamps.append(parse_timestamp(text))
+        except TimestampError:
+            bad.append(i)
+            stamps.append(None)
+    if bad:
         examples = ", ".join(repr(raw.iloc[i]) for i in bad[:3])
-        fmt = m.timestamp_format or "ISO 8601"
-        raise CalibrationDataError(m.path, col, f"{bad.size} unparsable timestamp(s) (format {fmt}; e.g. {examples})",
-                                   lines=bad + 2)
-    idx = pd.DatetimeIndex(ts)
-    if idx.tz is not None:
-        idx = idx.tz_localize(None)
-        log.info("%s: time-zone-aware timestamps; days are cut in the file's own offset", m.path)
+        raise CalibrationDataError(m.path, col, f"{len(bad)} unparsable timestamp(s) (expected YYYY-MM-DD HH:MM[:SS], "
+                                   f"optionally with a UTC offset, or set csv.timestamp_format; e.g. {examples})",
+                                   lines=np.asarray(bad) + 2)
+    aware = np.array([t.tzinfo is not None for t in stamps])
+    if aware.any() and not aware.all():
+        odd = np.flatnonzero(aware != aware[0])
+        raise CalibrationDataError(m.path, col, "some timestamps carry a UTC offset and others do not; use one "
+                                   "convention throughout the file", lines=odd + 2)
+    if aware.any():
+        if m.timezone is None:
+            raise CalibrationDataError(
+                m.path, col, f"timestamps carry UTC offsets (e.g. {raw.iloc[0]!r}); set csv.timezone (or --timezone) "
+                "to the building's time zone, e.g. 'Europe/Brussels' or '+01:00', so that they are converted to "
+                "local time (offsets are never dropped)", lines=[2])
+        zone = parse_timezone(m.timezone)
+        stamps = [to_local(t, zone) for t in stamps]
+        log.info("%s: timestamps with UTC offsets converted to local time %s", m.path, m.timezone)
+    return pd.DatetimeIndex(stamps)
+
+
+def _parse_timestamps(df: pd.DataFrame, m: CsvMapping) -> tuple[pd.DatetimeIndex, CsvMapping]:
+    """Local-time index of the rows and the mapping with its sampling step resolved."""
+    col = m.timestamp_column or ""
+    raw = df[col].str.strip()
+    if m.timestamp_format is None:
+        idx = _parse_stamps_default(raw, m, col)
+    else:
+        try:
+            ts = pd.to_datetime(raw, format=m.timestamp_format, errors="coerce")
+        except (ValueError, TypeError) as exc:  # mixed time zones etc.
+            raise CalibrationDataError(m.path, col, f"cannot parse timestamps: {exc}") from None
+        bad = np.flatnonzero(ts.isna().to_numpy())
+        if bad.size:
+            examples = ", ".join(repr(raw.iloc[i]) for i in bad[:3])
+            raise CalibrationDataError(m.path, col, f"{bad.size} unparsable timestamp(s) (format "
+                                       f"{m.timestamp_format}; e.g. {examples})", lines=bad + 2)
+        idx = pd.DatetimeIndex(ts)
+        if idx.tz is not None:
+            if m.timezone is None:
+                raise CalibrationDataError(
+                    m.path, col, "timestamps carry UTC offsets; set csv.timezone (or --timezone) to the building's "
+                    "time zone so that they are converted to local time (offsets are never dropped)", lines=[2])
+            idx = idx.tz_convert(parse_timezone(m.timezone)).tz_localize(None)
     secs = np.asarray(idx.values.astype("datetime64[s]").astype(np.int64))
     d = np.diff(secs)
     back = np.flatnonzero(d <= 0)
@@ -179,7 +250,22 @@ def _parse_timestamps(df: pd.DataFrame, m: CsvMapping) -> pd.DatetimeIndex:
         kind = "duplicate" if np.all(d[back] == 0) else "non-increasing"
         raise CalibrationDataError(m.path, col, f"timestamps must be strictly increasing; {back.size} {kind} step(s)",
                                    lines=back + 3)
+    detected = int(round(float(np.median(d))))
+    if m.time_step_s is None:
+        if detected <= 0 or 86400 % detected:
+            raise CalibrationDataError(
+                m.path, col, f"the median timestamp step is {detected} s, which does not divide one day; "
+                "set csv.time_step_s (--time-step-s) to the file's sampling step", what="column")
+        m = dataclasses.replace(m, time_step_s=float(detected))
+        log.info("%s: sampling step %d s detected (median of %d timestamp steps)", m.path, detected, d.size)
     step = int(round(m.time_step_s))
+    if detected >= 2 * step and detected % step == 0:
+        raise CalibrationDataError(
+            m.path, col,
+            f"time_step_s = {step} s, but the file's timestamps are {detected} s apart (median of {d.size} steps): "
+            f"{detected // step - 1} of every {detected // step} grid rows would be missing and invented by "
+            f"interpolation; set csv.time_step_s (--time-step-s) to {detected} or leave it out (detected)",
+            what="column")
     irregular = np.flatnonzero(d % step != 0)
     if irregular.size:
         ex = ", ".join(f"{int(d[i])} s" for i in irregular[:3])
@@ -187,7 +273,10 @@ def _parse_timestamps(df: pd.DataFrame, m: CsvMapping) -> pd.DatetimeIndex:
             m.path, col,
             f"{irregular.size} step(s) are not a multiple of time_step_s = {step} s (e.g. {ex}); "
             "fix the file or set csv.time_step_s / csv.resample_s", lines=irregular + 3)
-    return idx
+    if m.resample_s is not None and not (m.resample_s >= step and m.resample_s % step == 0):
+        raise CalibrationDataError(m.source, "csv.resample_s", f"must be a multiple of the file's step ({step} s), "
+                                   f"got {m.resample_s:g}", what="field")
+    return idx, m
 
 
 def _numeric(df: pd.DataFrame, col: str, m: CsvMapping) -> np.ndarray:
@@ -246,10 +335,11 @@ def load_series(mapping: CsvMapping, *, min_days: int = 2) -> CalibrationData:
     are usable (the message lists every dropped day with the columns and lines at fault).
     """
     m = mapping
-    df = _read_text_table(m)
+    df, m = _read_text_table(m)
     log.info("%s: %d rows, mapping %s", m.path, len(df), m.source)
-    idx = _parse_timestamps(df, m)
-    step = int(round(m.time_step_s))
+    declared = m.time_step_s is not None
+    idx, m = _parse_timestamps(df, m)
+    step = int(round(m.time_step_s))  # resolved (declared or detected) by _parse_timestamps
     secs = np.asarray(idx.values.astype("datetime64[s]").astype(np.int64))
     # regular grid from the first to the last timestamp; rows missing from the file become NaN
     pos = (secs - secs[0]) // step
@@ -395,6 +485,7 @@ def load_series(mapping: CsvMapping, *, min_days: int = 2) -> CalibrationData:
         start=start, end=end, drive=h.kind == "drive-temperature", heating_kind=h.kind,
         heating_description=h.describe(), solar_enabled=bool(m.solar is not None and m.solar_enabled),
         has_occupancy=m.occupancy is not None, dropped=tuple(dropped),
+        file_step_s=float(step), step_detected=not declared,
     )
     log.info("%s: %d usable day(s) %s..%s at %d s (%d dropped); heating: %s", m.path, data.n_days, data.day_labels[0],
              data.day_labels[-1], step_out, len(dropped), h.describe())

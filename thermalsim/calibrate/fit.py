@@ -64,6 +64,9 @@ class ParameterEstimate:
     boot_low: float = float("nan")
     boot_high: float = float("nan")
     boot_sd: float = float("nan")
+    lower: float = float("nan")       # the box bounds the fit used
+    upper: float = float("nan")
+    bound_side: str = ""              # "lower" / "upper" when at_bound
 
     @property
     def rel_se(self) -> float:
@@ -82,11 +85,13 @@ class ParameterEstimate:
 
     @property
     def status(self) -> str:
-        """'fixed (anchor)', 'at bound', 'identifiable', 'NOT identifiable' or 'poorly determined (bootstrap)'."""
+        """'fixed (anchor)', 'at lower/upper bound', 'identifiable', 'NOT identifiable' or
+        'poorly determined (bootstrap)'. A parameter at a bound is never 'identifiable': the
+        data push it beyond the box, so its value is the bound's, not the data's."""
         if self.fixed:
             return "fixed (anchor)"
         if self.at_bound:
-            return "at bound"
+            return f"at {self.bound_side} bound" if self.bound_side else "at bound"
         if not self.identifiable:
             return "NOT identifiable"
         return "poorly determined (bootstrap)" if self.boot_determined is False else "identifiable"
@@ -279,10 +284,17 @@ def fit(
     assert best is not None
     span = ub - lb
     x = best.x.copy()
-    lo_hit = (np.abs(x - lb) <= 1e-6 * span) | (best.active_mask < 0)
-    hi_hit = (np.abs(ub - x) <= 1e-6 * span) | (best.active_mask > 0)
+    # TRF stops short of a bound by its tolerances: within 0.1 % of the bound's magnitude (or
+    # 1e-6 of the range for a bound at 0) counts as at the bound
+    lo_tol = np.maximum(1e-3 * np.abs(lb), 1e-6 * span)
+    hi_tol = np.maximum(1e-3 * np.abs(ub), 1e-6 * span)
+    lo_hit = (x - lb <= lo_tol) | (best.active_mask < 0)
+    hi_hit = (ub - x <= hi_tol) | (best.active_mask > 0)
     x[lo_hit], x[hi_hit] = lb[lo_hit], ub[hi_hit]   # report a parameter at a bound as the bound itself
     free_at_bound = lo_hit | hi_hit
+    side_free = np.where(hi_hit, "upper", np.where(lo_hit, "lower", ""))
+    side = np.full(len(names), "", dtype=object)
+    side[free_idx] = side_free
     theta = spec.full_theta(x)
     rss = float(np.sum(residuals(spec, theta, data) ** 2))
     at_bound = np.zeros(theta.size, dtype=bool)
@@ -302,7 +314,8 @@ def fit(
         rel = abs(se[i] / theta[i]) if theta[i] != 0 else np.inf
         ident = bool(fixed[i] or (not at_bound[i] and (not uncertainty or (np.isfinite(se[i]) and rel <= max_rel_se))))
         estimates.append(ParameterEstimate(p.name, p.unit, float(theta[i]), float(se[i]), bool(at_bound[i]), ident,
-                                           p.description, fixed=bool(fixed[i])))
+                                           p.description, fixed=bool(fixed[i]), lower=float(p.lower),
+                                           upper=float(p.upper), bound_side=str(side[i])))
     pred = simulate(spec, theta, data)
     osa = one_step_ahead(spec, theta, data)
     n_res = data.n_scored

@@ -6,9 +6,14 @@ A mapping is a small TOML file (or the equivalent CLI flags, see ``thermalsim ca
     path = "buildingsysid-room.csv"        # relative to the mapping file
     encoding = "utf-8"
     delimiter = ","                         # optional (default ",")
-    timestamp_column = "datetime"
-    timestamp_format = "%Y-%m-%d %H:%M:%S"  # optional (default: ISO 8601)
-    time_step_s = 900                       # the file's sampling step [s]; never inferred
+    timestamp_column = "datetime"           # optional: default the first column ("" = the column with an
+                                            # empty header, as pandas writes an index)
+    timestamp_format = "%Y-%m-%d %H:%M:%S"  # optional (default: YYYY-MM-DD HH:MM[:SS], zero padding optional)
+    timezone = "Europe/Copenhagen"          # optional: the building's time zone; timestamps with UTC
+                                            # offsets are converted to it (required if they carry offsets)
+    time_step_s = 900                       # optional: the file's sampling step [s]; default detected
+                                            # (median timestamp step); a declared step finer than the
+                                            # file's is refused
     resample_s = 900                        # optional calibration step [s] (block mean)
     max_gap_s = 3600                        # interior gaps up to this are interpolated
     min_day_coverage = 0.9                  # a day needs this share of samples
@@ -34,6 +39,9 @@ A mapping is a small TOML file (or the equivalent CLI flags, see ``thermalsim ca
     [occupancy]                             # optional; without it O = 1 at every sample
     column = "occupied"
     unit = "1"                              # 1 (fraction in [0, 1]) | %
+
+    [bounds]                                # optional: box bounds of fitted parameters, [lower, upper]
+    alpha_ex_kw_k = [1e-4, 5.0]             # (defaults: thermalsim.calibrate.model.DEFAULT_BOUNDS)
 
 Heating kinds (the heat H [kW] delivered by the heating/cooling system, gain g fitted):
 
@@ -142,8 +150,8 @@ class CsvMapping:
     """Everything needed to read a measured room series (see module docstring)."""
 
     path: Path
-    timestamp_column: str
-    time_step_s: float
+    timestamp_column: str | None
+    time_step_s: float | None
     room_temperature: SeriesColumn
     outdoor_temperature: SeriesColumn
     heating: HeatingMapping
@@ -157,11 +165,16 @@ class CsvMapping:
     max_gap_s: float = 3600.0
     min_day_coverage: float = 0.9
     source: str = "<memory>"
+    timezone: str | None = None
+    bounds: Mapping[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
 
     @property
     def step_s(self) -> float:
-        """Calibration step after resampling [s]."""
-        return float(self.resample_s or self.time_step_s)
+        """Calibration step after resampling [s] (needs a declared or resolved time_step_s)."""
+        step = self.resample_s or self.time_step_s
+        if step is None:
+            raise ValueError(f"{self.source}: time_step_s is not known before the file is read")
+        return float(step)
 
     def with_solar(self, enabled: bool) -> "CsvMapping":
         """A copy with the solar extension switched on or off (needs a mapped solar column to be on)."""
@@ -176,8 +189,8 @@ class CsvMapping:
         return new
 
     def used_columns(self) -> dict[str, str]:
-        """Role -> CSV column of every column this mapping reads."""
-        out = {"timestamp": self.timestamp_column, "room_temperature": self.room_temperature.column,
+        """Role -> CSV column of every column this mapping reads (timestamp once resolved)."""
+        out = {"timestamp": self.timestamp_column or "", "room_temperature": self.room_temperature.column,
                "outdoor_temperature": self.outdoor_temperature.column}
         for i, c in enumerate(self.heating.columns):
             out[f"heating[{i}]"] = c
@@ -218,11 +231,39 @@ def _series(doc: Mapping[str, Any], name: str, units: tuple[str, ...] | dict[str
     return SeriesColumn(col, unit)
 
 
+def validate_bounds(bounds: Mapping[str, Any], src: str, field_prefix: str = "bounds") -> dict[str, tuple[float, float]]:
+    """``{name: (lower, upper)}`` checked against the model's parameters; errors name the field."""
+    from thermalsim.calibrate.model import DEFAULT_BOUNDS
+
+    out: dict[str, tuple[float, float]] = {}
+    for name, pair in bounds.items():
+        where = f"{field_prefix}.{name}"
+        if name not in DEFAULT_BOUNDS:
+            raise _field_error(src, where, f"unknown parameter; known: {sorted(DEFAULT_BOUNDS)}")
+        if (not isinstance(pair, (list, tuple)) or len(pair) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pair)):
+            raise _field_error(src, where, f"must be [lower, upper] (two numbers), got {pair!r}")
+        lo, hi = float(pair[0]), float(pair[1])
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise _field_error(src, where, f"need finite lower < upper, got [{lo:g}, {hi:g}]")
+        if lo < 0:
+            raise _field_error(src, where, f"lower bound {lo:g} < 0: every parameter of the model is non-negative")
+        out[name] = (lo, hi)
+    return out
+
+
 def _validate(m: CsvMapping) -> None:
     src = m.source
-    if not (m.time_step_s > 0 and 86400.0 % m.time_step_s == 0):
+    if m.time_step_s is not None and not (m.time_step_s > 0 and 86400.0 % m.time_step_s == 0):
         raise _field_error(src, "csv.time_step_s", f"must be > 0 and divide one day (86400 s), got {m.time_step_s}")
-    if m.resample_s is not None:
+    if m.timezone is not None:
+        from thermalsim.timeparse import TimestampError, parse_timezone
+        try:
+            parse_timezone(m.timezone)
+        except TimestampError as exc:
+            raise _field_error(src, "csv.timezone", str(exc)) from None
+    validate_bounds(m.bounds, src)
+    if m.resample_s is not None and m.time_step_s is not None:
         if not (m.resample_s >= m.time_step_s and m.resample_s % m.time_step_s == 0 and 86400.0 % m.resample_s == 0):
             raise _field_error(
                 src, "csv.resample_s",
@@ -249,15 +290,43 @@ def _validate(m: CsvMapping) -> None:
         raise _field_error(src, "solar.column", "solar input enabled but no solar column is mapped")
 
 
+#: every key a mapping may hold, per table (a typo is an error, never silently ignored)
+_KEYS: dict[str, frozenset[str]] = {
+    "": frozenset({"csv", "room_temperature", "outdoor_temperature", "heating", "solar", "occupancy", "bounds"}),
+    "csv": frozenset({"path", "encoding", "delimiter", "timestamp_column", "timestamp_format", "timezone",
+                      "time_step_s", "resample_s", "max_gap_s", "min_day_coverage"}),
+    "room_temperature": frozenset({"column", "unit"}),
+    "outdoor_temperature": frozenset({"column", "unit"}),
+    "occupancy": frozenset({"column", "unit"}),
+    "heating": frozenset({"kind", "columns", "unit"}),
+    "solar": frozenset({"column", "unit", "enabled"}),
+}
+
+
+def _check_keys(doc: Mapping[str, Any], src: str) -> None:
+    for table, allowed in _KEYS.items():
+        t = doc if table == "" else doc.get(table)
+        if not isinstance(t, Mapping):
+            continue
+        for k in t:
+            if k not in allowed:
+                where = k if table == "" else f"{table}.{k}"
+                raise _field_error(src, where, f"unknown key; allowed: {sorted(allowed)}")
+
+
 def mapping_from_dict(doc: Mapping[str, Any], source: str | Path = "<memory>", base_dir: Path | None = None) -> CsvMapping:
     """Validate a parsed mapping document; errors name the mapping file and the field.
 
     ``base_dir`` resolves a relative ``csv.path`` (default: the mapping file's folder).
     """
     src = str(source)
+    _check_keys(doc, src)
     csv_t = doc.get("csv")
     if not isinstance(csv_t, Mapping):
-        raise _field_error(src, "csv", "a [csv] table (path, timestamp_column, time_step_s) is required")
+        raise _field_error(src, "csv", "a [csv] table (at least 'path') is required")
+    bounds_t = doc.get("bounds", {})
+    if not isinstance(bounds_t, Mapping):
+        raise _field_error(src, "bounds", "must be a table of name = [lower, upper]")
     path = Path(_need(csv_t, "path", str, src, "csv.path"))
     if not path.is_absolute():
         base = base_dir if base_dir is not None else (Path(src).parent if src != "<memory>" else Path.cwd())
@@ -277,8 +346,8 @@ def mapping_from_dict(doc: Mapping[str, Any], source: str | Path = "<memory>", b
     resample = csv_t.get("resample_s")
     m = CsvMapping(
         path=path,
-        timestamp_column=_need(csv_t, "timestamp_column", str, src, "csv.timestamp_column"),
-        time_step_s=_need(csv_t, "time_step_s", float, src, "csv.time_step_s"),
+        timestamp_column=_need(csv_t, "timestamp_column", str, src, "csv.timestamp_column", None),
+        time_step_s=_need(csv_t, "time_step_s", float, src, "csv.time_step_s", None),
         room_temperature=_series(doc, "room_temperature", TEMPERATURE_UNITS, src),  # type: ignore[arg-type]
         outdoor_temperature=_series(doc, "outdoor_temperature", TEMPERATURE_UNITS, src),  # type: ignore[arg-type]
         heating=heating,
@@ -292,6 +361,8 @@ def mapping_from_dict(doc: Mapping[str, Any], source: str | Path = "<memory>", b
         max_gap_s=_need(csv_t, "max_gap_s", float, src, "csv.max_gap_s", 3600.0),
         min_day_coverage=_need(csv_t, "min_day_coverage", float, src, "csv.min_day_coverage", 0.9),
         source=src,
+        timezone=_need(csv_t, "timezone", str, src, "csv.timezone", None),
+        bounds=validate_bounds(bounds_t, src),
     )
     _validate(m)
     return m

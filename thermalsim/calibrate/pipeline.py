@@ -10,7 +10,7 @@ from thermalsim.calibrate.crossval import CrossValidationResult, cross_validate
 from thermalsim.calibrate.data import CalibrationData, load_series
 from thermalsim.calibrate.fit import FitResult, bootstrap, fit, with_bootstrap
 from thermalsim.calibrate.mapping import CsvMapping
-from thermalsim.calibrate.model import ModelSpec
+from thermalsim.calibrate.model import DEFAULT_BOUNDS, ModelSpec
 from thermalsim.calibrate.report import Alternative, ReportInputs, write_report
 
 log = logging.getLogger(__name__)
@@ -24,6 +24,7 @@ class CalibrationOptions:
     n_boot       : day-bootstrap refits (0 = none)
     plant_tau_s  : plant tick [s] the model is stepped at
     fixed        : parameters held fixed; None = the default anchor (ModelSpec.for_data)
+    bounds       : box bounds (lower, upper) per parameter, over the mapping's [bounds] and the defaults
     two_region   : also fit the two-region model and report the identifiability of C_oc, alpha_in
     sensor       : two-region: which temperature the room sensor measures (t_un | t_oc)
     compare_solar: also cross-validate with the solar extension toggled (if a column is mapped)
@@ -43,6 +44,7 @@ class CalibrationOptions:
     building_name: str | None = None
     progress: bool = False
     command: str = ""
+    bounds: Mapping[str, tuple[float, float]] | None = None   # (lower, upper) overrides; CLI --bound
 
 
 @dataclass(frozen=True)
@@ -57,8 +59,21 @@ class CalibrationOutcome:
     files: dict[str, Path] = field(default_factory=dict)
 
 
-def _spec(data: CalibrationData, opt: CalibrationOptions, **kw: object) -> ModelSpec:
+def _bounds(mapping: CsvMapping, opt: CalibrationOptions) -> dict[str, tuple[float, float, float]]:
+    """(lower, upper, initial) per overridden parameter: the mapping's [bounds], then the options'."""
+    merged = {**dict(mapping.bounds), **dict(opt.bounds or {})}
+    out = {}
+    for name, (lo, hi) in merged.items():
+        out[name] = (lo, hi, DEFAULT_BOUNDS[name][2])   # ModelSpec clips the initial value into [lo, hi]
+        log.info("bounds of %s: [%g, %g] (default [%g, %g])", name, lo, hi, *DEFAULT_BOUNDS[name][:2])
+    return out
+
+
+def _spec(data: CalibrationData, opt: CalibrationOptions, mapping: CsvMapping | None = None,
+          **kw: object) -> ModelSpec:
     extra: dict[str, object] = dict(plant_tau_s=opt.plant_tau_s, **kw)
+    if mapping is not None:
+        extra["bounds"] = _bounds(mapping, opt)
     if opt.fixed is not None:
         known = set(ModelSpec.for_data(data, anchor=False, region="two", plant_tau_s=opt.plant_tau_s).names())
         known |= set(ModelSpec.for_data(data, anchor=False, plant_tau_s=opt.plant_tau_s).names())
@@ -78,7 +93,7 @@ def run_calibration(mapping: CsvMapping, out_dir: Path | None, options: Calibrat
     """
     opt = options
     data = load_series(mapping, min_days=opt.p + 1)
-    spec = _spec(data, opt)
+    spec = _spec(data, opt, mapping)
     log.info("fitting %s on all %d days (free: %s; fixed: %s)", spec.region, data.n_days, ", ".join(spec.free_names()),
              dict(spec.fixed) or "none")
     full = fit(data, spec)
@@ -90,14 +105,14 @@ def run_calibration(mapping: CsvMapping, out_dir: Path | None, options: Calibrat
     if opt.compare_solar and mapping.solar is not None:
         other = mapping.with_solar(not mapping.solar_enabled)
         d2 = load_series(other, min_days=opt.p + 1)
-        s2 = _spec(d2, opt)
+        s2 = _spec(d2, opt, other)
         log.info("alternative: solar extension %s", "on" if s2.solar else "off")
         cv2 = cross_validate(d2, s2, p=opt.p, n_folds=opt.n_folds, seed=opt.seed, exhaustive=opt.exhaustive,
                              progress=opt.progress)
         alternatives.append(Alternative(label=f"solar extension {'on' if s2.solar else 'off'}", cv=cv2, fit=fit(d2, s2)))
     two = None
     if opt.two_region:
-        ts = _spec(data, opt, region="two", sensor=opt.sensor)
+        ts = _spec(data, opt, mapping, region="two", sensor=opt.sensor)
         log.info("two-region identifiability analysis (sensor %s)", opt.sensor)
         two = fit(data, ts, x0=None)
         bad = [e.name for e in two.estimates if e.name in ("c_oc_kj_k", "alpha_in_kw_k") and not e.identifiable]

@@ -12,6 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
+from thermalsim import outputs
 from thermalsim.building import building_from_dict
 from thermalsim.calibrate.crossval import CrossValidationResult
 from thermalsim.calibrate.data import CalibrationData
@@ -48,6 +49,16 @@ class ReportInputs:
     n_boot: int = 0
     command: str = ""
     notes: Sequence[str] = field(default_factory=tuple)
+
+
+def step_label(step_s: float) -> str:
+    """A sampling step as an adjective: 3600 -> '1-h', 900 -> '15-min', 30 -> '30-s'."""
+    s = float(step_s)
+    if s >= 3600 and s % 3600 == 0:
+        return f"{s / 3600:g}-h"
+    if s >= 60 and s % 60 == 0:
+        return f"{s / 60:g}-min"
+    return f"{s:g}-s"
 
 
 def _num(v: float) -> str:
@@ -97,10 +108,9 @@ def building_toml_text(fit: FitResult, *, name: str, room_id: str = "room1", zon
 
 
 def write_building_toml(path: Path, text: str) -> Path:
-    """Check the text loads as a building (thermalsim.building) and write it."""
+    """Check the text loads as a building (thermalsim.building) and write it (crash-safe)."""
     building_from_dict(tomllib.loads(text), path)
-    path.write_text(text, encoding="utf-8")
-    return path
+    return outputs.write_text(path, text)
 
 
 def _fmt(v: float, digits: int = 4) -> str:
@@ -128,10 +138,12 @@ def parameter_rows(fit: FitResult, model: str) -> list[dict[str, object]]:
 
 
 def write_csv(path: Path, rows: list[dict[str, object]]) -> Path:
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    """Write rows as CSV, crash-safe (a temporary name renamed when complete)."""
+    with outputs.atomic_path(path) as tmp:
+        with tmp.open("w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
     return path
 
 
@@ -195,14 +207,30 @@ def plot_validation(path: Path, data: CalibrationData, cv: CrossValidationResult
     ax_f.legend(fontsize=8)
     ax_f.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with outputs.atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110)
+    finally:
+        plt.close(fig)
     return path
 
 
+def at_bound_notes(fit: FitResult) -> list[str]:
+    """One line per fitted parameter that ended on a bound of its box (empty if none)."""
+    out = []
+    for e in fit.estimates:
+        if e.at_bound and not e.fixed:
+            bound = e.upper if e.bound_side == "upper" else e.lower
+            out.append(f"{e.name} is at its {e.bound_side or ''} bound {bound:g} {e.unit}: the data push it beyond the "
+                       "box, so the value is the bound's, not an estimate (it is not identifiable); widen the bounds "
+                       f"with --bound {e.name}=LO:HI or [bounds] {e.name} = [lo, hi] in the mapping, or fix it "
+                       f"(--fix {e.name}=VALUE) if it is known")
+    return out
+
+
 def _param_table(fit: FitResult, boot: bool) -> list[str]:
-    head = "| parameter | value | unit | SE (Jacobian) | 95 % CI (Jacobian) |"
-    sep = "|---|---:|---|---:|---|"
+    head = "| parameter | value | unit | bounds | SE (Jacobian) | 95 % CI (Jacobian) |"
+    sep = "|---|---:|---|---|---:|---|"
     if boot:
         head += " 95 % day bootstrap |"
         sep += "---|"
@@ -211,7 +239,8 @@ def _param_table(fit: FitResult, boot: bool) -> list[str]:
     out = [head, sep]
     for e in fit.estimates:
         ci = "–" if e.fixed or not np.isfinite(e.se) else f"[{_fmt(e.ci_low)}, {_fmt(e.ci_high)}]"
-        row = f"| `{e.name}` | {_fmt(e.value)} | {e.unit} | {_fmt(e.se, 2)} | {ci} |"
+        box = "–" if e.fixed or not np.isfinite(e.lower) else f"[{_fmt(e.lower)}, {_fmt(e.upper)}]"
+        row = f"| `{e.name}` | {_fmt(e.value)} | {e.unit} | {box} | {_fmt(e.se, 2)} | {ci} |"
         if boot:
             row += " – |" if e.fixed else f" [{_fmt(e.boot_low)}, {_fmt(e.boot_high)}] |"
         out.append(row + f" {e.status} |")
@@ -254,7 +283,8 @@ def markdown_report(inp: ReportInputs, files: dict[str, str]) -> str:
     lines = [
         f"# Calibration report — {Path(d.source).name}", "",
         f"- data: `{d.source}` via mapping `{inp.mapping_source}`",
-        f"- days used: {d.n_days} ({d.day_labels[0]} .. {d.day_labels[-1]}), step {d.step_s:g} s, "
+        f"- days used: {d.n_days} ({d.day_labels[0]} .. {d.day_labels[-1]}), step {d.step_s:g} s"
+        f" (file sampled every {d.file_step_s or d.step_s:g} s, {'detected from the timestamps' if d.step_detected else 'declared'}), "
         f"plant tick {spec.plant_tau_s:g} s ({spec.substeps(d.step_s)} Euler steps per sample, inputs held per sample)",
     ]
     for day, why in d.dropped:
@@ -281,10 +311,13 @@ def markdown_report(inp: ReportInputs, files: dict[str, str]) -> str:
     for a in inp.alternatives:
         lines.append(_cv_row(a.label, a.cv))
     lines += [f"| paper (Jain et al. 2018, §4) | {PAPER_RMSE_C} | {PAPER_RMSE_SD_C} | | | | |", "",
-              f"Training fit on all {d.n_days} days: free-run RMSE {f.rmse_c:.3f} K; one-step-ahead (15-min) "
+              f"Training fit on all {d.n_days} days: free-run RMSE {f.rmse_c:.3f} K; one-step-ahead ({step_label(d.step_s)}) "
               f"RMSE {f.one_step_rmse_c:.3f} K — the latter shown only to make the point that it says nothing.", ""]
     lines += ["## Fitted parameters (all usable days)", ""]
     lines += _param_table(f, inp.n_boot > 0)
+    notes = at_bound_notes(f)
+    if notes:
+        lines += ["", "**Parameters at a bound:**", ""] + [f"- {n}" for n in notes]
     if inp.n_boot:
         lines += ["", f"Day bootstrap: {inp.n_boot} refits on days resampled with replacement."]
     lines += ["", "Anchor-free combinations (do not depend on the fixed parameter):", "",
@@ -320,7 +353,7 @@ def markdown_report(inp: ReportInputs, files: dict[str, str]) -> str:
 
 def write_report(out_dir: Path, inp: ReportInputs, *, building_name: str, room_id: str = "room1") -> dict[str, Path]:
     """Write calibrated-building.toml, parameters.csv, folds.csv, summary.json, validation.png, report.md."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    outputs.ensure_dir(out_dir)
     d, f, cv = inp.data, inp.fit, inp.cv
     header = [
         f"Calibrated by `thermalsim calibrate` from {Path(d.source).name} (mapping {Path(inp.mapping_source).name}).",
@@ -353,14 +386,14 @@ def write_report(out_dir: Path, inp: ReportInputs, *, building_name: str, room_i
         summary["two_region"] = {e.name: {"value": e.value, "se": e.se, "status": e.status}
                                  for e in inp.two_region.estimates}
     p = out_dir / "summary.json"
-    p.write_text(json.dumps(_finite(summary), indent=2, allow_nan=False), encoding="utf-8")
+    outputs.write_text(p, json.dumps(_finite(summary), indent=2, allow_nan=False))
     files["machine-readable summary"] = p
     title = (f"{Path(d.source).name}: leave-{cv.p}-out validation, RMSE {cv.mean_rmse_c:.2f} K "
              f"(σ {cv.sd_rmse_c:.2f}), persistence {cv.persistence_mean_rmse_c:.2f} K\n{inp.heating_description}")
     files["predicted vs measured plot"] = plot_validation(out_dir / "validation.png", d, cv, title)
     files["this report"] = out_dir / "report.md"
     md = markdown_report(inp, {k: v.name for k, v in files.items()})
-    files["this report"].write_text(md, encoding="utf-8")
+    outputs.write_text(files["this report"], md)   # last: its presence means the set is complete
     log.info("wrote %s", ", ".join(str(v) for v in files.values()))
     return files
 
