@@ -30,6 +30,8 @@ def _reason(exc: OSError) -> str:
         return "no space left on the device"
     if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return "permission denied (or read-only file system)"
+    if exc.errno in (errno.EEXIST, errno.ENOTDIR):
+        return "a part of the path is a file, not a folder"
     return exc.strerror or str(exc)
 
 
@@ -54,7 +56,10 @@ def atomic_path(path: str | Path, *, suffix: str | None = None) -> Iterator[Path
     and an ``OSError`` becomes ``OutputError(path)``.
     """
     target = Path(path)
-    ensure_dir(target.parent)
+    try:
+        ensure_dir(target.parent)
+    except OutputError as exc:     # name the file the user asked for, not only its folder
+        raise OutputError(target, f"its folder {exc.path}: {exc.reason}") from None
     ext = target.suffix if suffix is None else suffix
     try:
         fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{ext}", dir=target.parent)

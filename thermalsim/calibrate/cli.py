@@ -147,7 +147,7 @@ def build_mapping(args: argparse.Namespace) -> CsvMapping:
         if args.heating_cols:
             doc["heating"]["columns"] = [c.strip() for c in args.heating_cols.split(",") if c.strip()]
         if args.heating_kind and "unit" not in doc["heating"] and not args.heating_unit:
-            doc["heating"]["unit"] = "kW" if args.heating_kind == "power" else "degC"
+            doc["heating"]["unit"] = {"power": "kW", "none": "-"}.get(args.heating_kind, "degC")
     _set(doc, "heating", "unit", args.heating_unit)
     _set(doc, "solar", "column", args.solar_col)
     _set(doc, "solar", "unit", args.solar_unit)

@@ -12,7 +12,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, help="parallel worker processes (default: the campaign's)")
     p.add_argument("--limit", type=int, help="run only the first N runs (smoke test)")
     p.add_argument("--dry-run", action="store_true", help="list the runs and exit")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
     c = sub.add_parser("claims", help="evaluate the paper's claims (DESIGN.md §6) on a winter and a summer campaign")

@@ -110,6 +110,8 @@ def load_campaign(path: str | Path) -> Campaign:
         if c not in CONTROLLER_KINDS:
             raise ConfigError(sp, "campaign.controllers", f"unknown controller {c!r}; known: {list(CONTROLLER_KINDS)}")
     spot_with = t.get("spot_with", ["mpc-sa"])
+    if not isinstance(spot_with, list) or any(c not in CONTROLLER_KINDS for c in spot_with):
+        raise ConfigError(sp, "campaign.spot_with", f"must list known controllers {list(CONTROLLER_KINDS)}, got {spot_with!r}")
     errors = [float(e) for e in t.get("error_pct", [0, 5, 10, 15, 20])]
     if any(not 0 <= e <= 100 for e in errors):
         raise ConfigError(sp, "campaign.error_pct", "levels must be in 0..100")

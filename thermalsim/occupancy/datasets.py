@@ -293,8 +293,8 @@ def _read_rows(
             raise OccupancyDataError(label, 0, "empty file (no header row)") from None
         except csv.Error as exc:
             raise OccupancyDataError(label, 1, f"CSV error: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise _decode_error(label, 1, exc) from None
+        except UnicodeDecodeError:
+            raise _decode_error(path, label) from None
         it = _header_index(header, time_col, label)
         iv = _header_index(header, value_col, label)
         isp = _header_index(header, space_col, label) if space_col else None
@@ -342,15 +342,23 @@ def _read_rows(
                 s.last_file = file_idx
         except csv.Error as exc:
             raise OccupancyDataError(label, reader.line_num, f"CSV error: {exc}") from None
-        except UnicodeDecodeError as exc:
-            raise _decode_error(label, reader.line_num + 1, exc) from None
+        except UnicodeDecodeError:
+            raise _decode_error(path, label) from None
 
 
-def _decode_error(label: str, line: int, exc: UnicodeDecodeError) -> OccupancyDataError:
-    bad = exc.object[exc.start:exc.start + 1].hex() if isinstance(exc.object, bytes) else "?"
+def _decode_error(path: PathLike, label: str) -> OccupancyDataError:
+    """Name the line and byte of the first byte that is not UTF-8 (the text reader decodes in
+    blocks, so its own position says little)."""
+    raw = _read_head(path, n=-1)
+    try:
+        raw.decode("utf-8")
+        start, bad = len(raw), "?"  # pragma: no cover - the reader failed, so decoding fails too
+    except UnicodeDecodeError as exc:
+        start, bad = exc.start, raw[exc.start:exc.start + 1].hex()
+    line = raw[:start].count(b"\n") + 1
     return OccupancyDataError(
         label, line,
-        f"not UTF-8 text (byte 0x{bad} cannot be decoded); occupancy files are UTF-8 CSV "
+        f"not UTF-8 text (byte 0x{bad} at offset {start} cannot be decoded); occupancy files are UTF-8 CSV "
         "(timestamp,space_id,occupied; docs/occupancy.md): re-save the file as UTF-8 CSV")
 
 
