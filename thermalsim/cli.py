@@ -153,7 +153,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
     entries = cache_entries(root)
     total = sum(e.size_bytes for e in entries)
     print(f"cache       {root}")
-    print(f"size        {format_bytes(total)} in {len(entries)} file(s)"
+    print(f"size        {format_bytes(total)} ({total} bytes) in {len(entries)} file(s)"
           + ("" if entries else " (nothing cached yet)"))
     for e in entries[:10]:
         print(f"  {format_bytes(e.size_bytes):>9}  {e.path.relative_to(root)}")
