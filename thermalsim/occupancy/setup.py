@@ -353,7 +353,8 @@ def candidate_report(sc: Scenario, sp: ScenarioPool, levels: tuple[float, ...] |
         if transitions > _PIR_HINT_TRANSITIONS and sp.source.hold_time_s == 0:
             hints.append(f"the real strings change state {transitions:.0f} times a day on average, typical of a raw "
                          "motion (PIR) signal; consider occupancy.hold_time_min = 20 (docs/occupancy.md)")
-    if any(lv.short for lv in out):
+    own = [lv for lv in out if sc.occupancy_error_pct > 0 and math.isclose(lv.error_pct, sc.occupancy_error_pct)]
+    if own and own[0].short:   # remedies only when the scenario's own level is short of candidates
         if sp.n_generated == 0:
             hints.append('add generated strings fitted on the source: occupancy.pool = "real+generated" '
                          "(occupancy.pool_generated sets how many)")
