@@ -67,12 +67,14 @@ def preflight(sc: Scenario, out_dir: str | os.PathLike, *, create_output: bool,
     from thermalsim.occupancy.setup import candidate_report, scenario_assignment, scenario_pool
     from thermalsim.runtime.plan import make_core
 
+    existed = Path(out_dir).is_dir()
     out = check_output_folder(out_dir, create=create_output)
-    emit(f"output      {out} (writable)")
+    emit(f"output      {out} ({'writable' if existed or create_output else 'does not exist yet; can be created'})")
     weather = make_core("weather", sc, sc.run_id)
     first, last = weather.weather.first_time, weather.weather.last_time
-    emit(f"weather     {sc.weather_source}: covers the run and a {sc.horizon_steps * sc.decision_period_ticks * 30 / 3600:g}-h "
-         f"forecast horizon (file {str(first)[:16]} .. {str(last)[:16]})")
+    horizon_h = sc.horizon_steps * sc.decision_period_ticks * 30 / 3600
+    emit(f"weather     {sc.weather_source}: covers the run and a {horizon_h:g}-h forecast horizon "
+         f"(file {str(first)[:16].replace('T', ' ')} .. {str(last)[:16].replace('T', ' ')})")
     pool = scenario_pool(sc, cache_dir=cache_dir())
     report = candidate_report(sc, pool)
     for line in report.format().splitlines():
