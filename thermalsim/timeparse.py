@@ -21,7 +21,7 @@ import datetime as dt
 import re
 import zoneinfo
 
-__all__ = ["TimestampError", "parse_timezone", "parse_timestamp", "to_local"]
+__all__ = ["TimestampError", "parse_timezone", "parse_timestamp", "to_local", "format_period"]
 
 _STAMP = re.compile(
     r"^\s*(\d{4})[-/](\d{1,2})[-/](\d{1,2})(?:[T ]+(\d{1,2}):(\d{1,2})(?::(\d{1,2})(?:[.,](\d{1,9}))?)?)?"
@@ -104,3 +104,16 @@ def to_local(stamp: dt.datetime, zone: dt.tzinfo | None) -> dt.datetime:
             "set it (an IANA name such as 'Europe/Brussels' or an offset such as '+01:00') so that "
             "the readings are converted to local time")
     return stamp.astimezone(zone).replace(tzinfo=None)
+
+
+def format_period(seconds: float, *, adjective: bool = False) -> str:
+    """A sampling period for people: 3600 -> '1 h', 900 -> '15 min', 30 -> '30 s'
+    (``adjective=True``: '1-h', '15-min', as in "a 15-min step")."""
+    s = float(seconds)
+    if s >= 3600 and s % 3600 == 0:
+        value, unit = s / 3600, "h"
+    elif s >= 60 and s % 60 == 0:
+        value, unit = s / 60, "min"
+    else:
+        value, unit = s, "s"
+    return f"{value:g}{'-' if adjective else ' '}{unit}"

@@ -18,6 +18,7 @@ from thermalsim.calibrate.crossval import CrossValidationResult
 from thermalsim.calibrate.data import CalibrationData
 from thermalsim.calibrate.fit import FitResult
 from thermalsim.calibrate.model import plant_params
+from thermalsim.timeparse import format_period
 
 log = logging.getLogger(__name__)
 
@@ -53,12 +54,7 @@ class ReportInputs:
 
 def step_label(step_s: float) -> str:
     """A sampling step as an adjective: 3600 -> '1-h', 900 -> '15-min', 30 -> '30-s'."""
-    s = float(step_s)
-    if s >= 3600 and s % 3600 == 0:
-        return f"{s / 3600:g}-h"
-    if s >= 60 and s % 60 == 0:
-        return f"{s / 60:g}-min"
-    return f"{s:g}-s"
+    return format_period(step_s, adjective=True)
 
 
 def _num(v: float) -> str:

@@ -38,7 +38,7 @@ from thermalsim.occupancy.injection import (
 from thermalsim.occupancy.injector import Assignment, build_assignment, eligible_actuals
 from thermalsim.occupancy.pool import OccupancyPool, bundled_sources, grow_pool, select_days
 from thermalsim.occupancy.strings import SAMPLES_PER_DAY, TICK_S, OccupancyDay, change_quantum_slots
-from thermalsim.timeparse import parse_timezone
+from thermalsim.timeparse import format_period, parse_timezone
 
 if TYPE_CHECKING:  # pragma: no cover
     from thermalsim.scenario import Scenario
@@ -139,7 +139,7 @@ class ScenarioPool:
     def describe(self) -> str:
         """One paragraph: what the pool holds, with provenance."""
         src = self.source
-        periods = ", ".join(_period_text(p) for p in self.real_sampling_periods_s)
+        periods = ", ".join(format_period(p) for p in self.real_sampling_periods_s)
         spaces = sorted({d.space_id for d in src.real})
         hold = f"hold {src.hold_time_s / 60:g} min" if src.hold_time_s else "no hold"
         out = (f"{self.n_real} real string(s) from {src.label} ({len(spaces)} space(s), sampled every {periods}, "
@@ -281,7 +281,7 @@ class CandidateReport:
                  f"candidates per (day, room): within +/- {self.tolerance_pct:g} pp of the level, {need} needed"]
         if self.quantum_slots > 1:
             lines.append(
-                f"granularity: every real string changes state only on a {_period_text(self.quantum_slots * TICK_S)} "
+                f"granularity: every real string changes state only on a {format_period(self.quantum_slots * TICK_S)} "
                 f"grid, so distances between real strings move in steps of {self.step_pct:.2f} %")
         lines.append(f"{'level':>7}  {'days with enough':>16}  {'median real / generated candidates':>34}  why not")
         for lv in self.levels:
@@ -291,15 +291,6 @@ class CandidateReport:
             lines.append(f"{lv.error_pct:>6g}%  {f'{lv.n_ok} of {lv.n_days}':>16}  {f'{med_r} / {med_g}':>34}  {why}")
         lines += [f"hint: {h}" for h in self.hints]
         return "\n".join(lines)
-
-
-def _period_text(seconds: float) -> str:
-    s = float(seconds)
-    if s >= 3600 and s % 3600 == 0:
-        return f"{s / 3600:g} h"
-    if s >= 60 and s % 60 == 0:
-        return f"{s / 60:g} min"
-    return f"{s:g} s"
 
 
 def _reachable(error_pct: float, step_pct: float, tol_pct: float) -> bool:
