@@ -27,8 +27,8 @@ Two simulators, tested to agree to round-off:
   ``plant_tau_s`` (30 s) for every tick - the reference;
 * :func:`simulate` is the fast variant used by the optimiser: inputs are held over each
   sample (zero-order hold), so the n = step/plant_tau_s Euler steps of the linear
-  equations compose exactly into x+ = A^n x + (sum_j A^j) tau b (the "composed steps" of
-  DESIGN.md §7.2), evaluated for all days at once.
+  equations compose exactly into x+ = A^n x + (sum_j A^j) tau b (the same composition
+  of the plant's 30-s steps as the MPC's model, docs/mpc.md), evaluated for all days at once.
 
 [1] Jain, Kalaimani, Keshav, Rosenberg, Energy Informatics 1:60 (2018).
 """
@@ -330,7 +330,7 @@ def one_step_ahead(spec: ModelSpec, theta: np.ndarray, data: CalibrationData) ->
     """One-sample-ahead prediction from the *measured* temperature at every sample.
 
     Shown only for contrast: its small error says nothing about a model's ability to
-    simulate a day (DESIGN: validation is free-run). Delta = 0 at every restart (two-region).
+    simulate a day (the validation is free-run, docs/calibration.md). Delta = 0 at every restart (two-region).
     Returns shape (n_days, n_per_day), NaN where no prediction is made.
     """
     n = spec.substeps(data.step_s)

@@ -15,7 +15,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
-    c = sub.add_parser("claims", help="evaluate the paper's claims (DESIGN.md §6) on a winter and a summer campaign")
+    c = sub.add_parser("claims", help="evaluate the paper's claims (Jain et al. 2018, see docs/campaigns.md) on a winter and a summer campaign")
     c.add_argument("winter", help="results.csv of the winter campaign")
     c.add_argument("summer", help="results.csv of the summer campaign")
     c.add_argument("--out", help="write the Markdown table here")
