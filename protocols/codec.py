@@ -6,19 +6,28 @@ attributes; each field may carry metadata ``unit``, ``minimum``, ``maximum``, ``
 tuple[tuple[T, ...], ...] of int/float/str (lists on the wire).
 
 On the wire a message is a msgpack map: ``{"schema": name, "schema_version": v, <fields>}``.
-Decoding rejects (ProtocolError naming the schema and field) unknown or missing fields, wrong
-types, NaN/inf, out-of-range values, a schema name other than the one the topic expects, and a
-schema major version other than ours.
+Decoding turns any byte string into a message or a ProtocolError naming the schema and field,
+nothing else. Before looking at any element it checks the wire limits
+(``thermalsim.protocols.limits``: payload bytes per message type, list and string lengths, no
+binary or extension values, map keys str and unique, the run's tick window); then it rejects
+unknown or missing fields, wrong types, NaN/inf, out-of-range values (every integer has a
+maximum, so a tick of 10**9 cannot reach the MCAP writer), a schema name other than the one the
+topic expects, and a schema version other than ours. Error messages never render an untrusted
+value whole (a list nested 1000 deep is shown as ``[[[...]]]``).
 """
 from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 import typing
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any, TypeVar
 
 import msgpack
+
+from thermalsim.protocols.limits import GENERIC, MIN_INT, TypeLimits, WireLimits, int_cap
 
 T = TypeVar("T")
 
@@ -53,6 +62,32 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+def _brief(value: Any) -> str:
+    """A short, recursion-safe rendering of an untrusted value for an error message."""
+    return _REPR.repr(value)
+
+
+def _make_repr() -> reprlib.Repr:
+    r = reprlib.Repr()
+    r.maxlevel, r.maxlist, r.maxtuple, r.maxdict, r.maxstring, r.maxother = 2, 4, 4, 4, 40, 40
+    return r
+
+
+_REPR = _make_repr()
+
+
+def _bounded(meta: dict[str, Any], tp: Any) -> dict[str, Any]:
+    """Field metadata with the absolute integer caps made explicit (``limits.int_cap``)."""
+    if tp is int:
+        out = dict(meta)
+        if out.get("maximum") is None:
+            out["maximum"] = int_cap(str(meta.get("unit", "")))
+        if out.get("minimum") is None:
+            out["minimum"] = MIN_INT
+        return out
+    return meta
+
+
 def _check_scalar(schema: str, path: str, kind: type, value: Any, meta: dict[str, Any]) -> Any:
     if kind is bool:
         if not isinstance(value, bool):
@@ -71,7 +106,7 @@ def _check_scalar(schema: str, path: str, kind: type, value: Any, meta: dict[str
         if not isinstance(value, str):
             raise ProtocolError(schema, path, f"expected str, got {type(value).__name__}")
         if "choices" in meta and value not in meta["choices"]:
-            raise ProtocolError(schema, path, f"must be one of {list(meta['choices'])}, got {value!r}")
+            raise ProtocolError(schema, path, f"must be one of {list(meta['choices'])}, got {_brief(value)}")
         return value
     else:  # pragma: no cover - schema definition error
         raise TypeError(f"unsupported field type {kind}")
@@ -81,16 +116,6 @@ def _check_scalar(schema: str, path: str, kind: type, value: Any, meta: dict[str
     if hi is not None and value > hi:
         raise ProtocolError(schema, path, f"{value} is above the maximum {hi} {meta.get('unit', '')}".rstrip())
     return value
-
-
-def _check(schema: str, path: str, tp: Any, value: Any, meta: dict[str, Any]) -> Any:
-    origin = typing.get_origin(tp)
-    if origin is tuple:
-        (inner, _ellipsis) = typing.get_args(tp)
-        if not isinstance(value, (list, tuple)):
-            raise ProtocolError(schema, path, f"expected a list, got {type(value).__name__}")
-        return tuple(_check(schema, f"{path}[{i}]", inner, v, meta) for i, v in enumerate(value))
-    return _check_scalar(schema, path, tp, value, meta)
 
 
 Checker = typing.Callable[[str, Any], Any]
@@ -107,7 +132,7 @@ def _fast_scalar(schema: str, tp: Any, meta: dict[str, Any]) -> typing.Callable[
         return check_float
     if tp is int:
         def check_int(path: str, v: Any) -> Any:
-            if type(v) is int and (lo is None or v >= lo) and (hi is None or v <= hi):
+            if type(v) is int and lo <= v <= hi:
                 return v
             return _check_scalar(schema, path, int, v, meta)
         return check_int
@@ -128,7 +153,7 @@ def _compile(schema: str, tp: Any, meta: dict[str, Any]) -> Checker:
                 return tuple([item(f"{path}[{i}]", v) for i, v in enumerate(value)])
 
         return check_list
-    return _fast_scalar(schema, tp, meta)
+    return _fast_scalar(schema, tp, _bounded(meta, tp))
 
 
 @lru_cache(maxsize=None)
@@ -140,6 +165,11 @@ def _checkers(cls: type) -> tuple[tuple[str, Checker], ...]:
 @lru_cache(maxsize=None)
 def _field_names(cls: type) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(cls))
+
+
+@lru_cache(maxsize=None)
+def _known_keys(cls: type) -> frozenset[str]:
+    return frozenset((*_field_names(cls), "schema", "schema_version"))
 
 
 def validate(msg: Any) -> None:
@@ -157,53 +187,222 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def encode(msg: Any) -> bytes:
-    """Validate and encode a message to msgpack bytes (deterministic: fields in definition order)."""
+def encode(msg: Any, *, limits: WireLimits | None = None) -> bytes:
+    """Validate and encode a message to msgpack bytes (deterministic: fields in definition order).
+
+    ``limits``: also refuse what a receiver under these limits would refuse (too large, a list
+    too long, a tick outside the run), so a publisher learns of it here rather than through a
+    message that never arrives.
+    """
     validate(msg)
     cls = type(msg)
     body: dict[str, Any] = {"schema": cls.SCHEMA_NAME, "schema_version": cls.SCHEMA_VERSION}
     for name in _field_names(cls):
         body[name] = _plain(getattr(msg, name))
-    return msgpack.packb(body, use_bin_type=True)
+    raw = msgpack.packb(body, use_bin_type=True)
+    if limits is not None:
+        _check_limits(cls.SCHEMA_NAME, body, limits, len(raw))
+    return raw
 
 
-def decode(payload: bytes, expected: type[T] | None = None) -> T:
-    """Decode and validate msgpack bytes into a message object.
+def _map_size(payload: bytes | bytearray | memoryview) -> int | None:
+    """Entries declared by a msgpack map header at the start of ``payload`` (None: not a map)."""
+    if not payload:
+        return None
+    b0 = payload[0]
+    if 0x80 <= b0 <= 0x8F:
+        return b0 & 0x0F
+    if b0 == 0xDE and len(payload) >= 3:
+        return int.from_bytes(payload[1:3], "big")
+    if b0 == 0xDF and len(payload) >= 5:
+        return int.from_bytes(payload[1:5], "big")
+    return None
+
+
+def _not_a_map(payload: bytes | bytearray | memoryview) -> str:
+    if not payload:
+        return "not valid msgpack: empty payload"
+    b0 = payload[0]
+    if b0 == 0xC1:
+        return "not valid msgpack: first byte 0xc1 is never used"
+    if 0x90 <= b0 <= 0x9F or b0 in (0xDC, 0xDD):
+        kind = "an array"
+    elif 0xA0 <= b0 <= 0xBF or b0 in (0xD9, 0xDA, 0xDB):
+        kind = "a string"
+    elif b0 in (0xC4, 0xC5, 0xC6):
+        kind = "binary data"
+    elif b0 in (0xDE, 0xDF):
+        kind = "a truncated map header"
+    else:
+        kind = f"a scalar or extension (first byte 0x{b0:02x})"
+    return f"expected a msgpack map, got {kind}"
+
+
+def _unpack_reason(exc: BaseException, limits: WireLimits) -> str:
+    text = str(exc)
+    if "max_bin_len" in text:
+        return "binary (msgpack bin) values or keys are not allowed"
+    if "max_ext_len" in text:
+        return "msgpack extension types (e.g. timestamps) are not allowed"
+    if "max_array_len" in text:
+        return f"a list is longer than the limit of {limits.max_array_len} entries"
+    if "max_str_len" in text:
+        return f"a string is longer than the limit of {limits.max_str_bytes} bytes"
+    if "max_map_len" in text:
+        return f"a map has more than {limits.max_map_len} entries"
+    if "not allowed for map key" in text:
+        return "map keys must be strings"
+    if isinstance(exc, UnicodeDecodeError):
+        return "a string is not valid UTF-8"
+    if isinstance(exc, msgpack.StackError):
+        return "nested too deeply"
+    if isinstance(exc, msgpack.ExtraData):
+        return "trailing bytes after the message"
+    return f"not valid msgpack: {type(exc).__name__}: {text[:120]}"
+
+
+def _check_list_caps(name: str, body: dict[str, Any], caps_by_field: Any) -> None:
+    for fname, caps in caps_by_field.items():
+        value = body.get(fname)
+        if isinstance(value, (list, tuple)):
+            if len(value) > caps[0]:
+                raise ProtocolError(name, fname, f"{len(value)} entries exceed the limit of {caps[0]}")
+            if len(caps) > 1:
+                for i, row in enumerate(value):
+                    if isinstance(row, (list, tuple)) and len(row) > caps[1]:
+                        raise ProtocolError(name, f"{fname}[{i}]", f"{len(row)} entries exceed the limit of {caps[1]}")
+
+
+def _check_time(name: str, body: dict[str, Any], limits: WireLimits) -> None:
+    """The header's tick inside the run's window, and sim_time_s = tick * tick_s."""
+    tick = body.get("tick")
+    if type(tick) is not int:
+        return      # the field check names the type error
+    first, last = limits.tick_range
+    if not first <= tick <= last:
+        raise ProtocolError(name, "tick", f"{tick} is outside this run's ticks {first}..{last}")
+    step = limits.tick_s
+    if step is not None:
+        t_s = body.get("sim_time_s")
+        if type(t_s) is int and t_s != tick * step:
+            raise ProtocolError(name, "sim_time_s", f"{t_s} != tick * {step} ({tick * step})")
+
+
+def _check_limits(name: str, body: dict[str, Any], limits: WireLimits, n_bytes: int) -> None:
+    """Size, list lengths and the tick window: cheap checks done before any element check."""
+    tl = limits.for_type(name)
+    if n_bytes > tl.max_payload_bytes:
+        raise ProtocolError(name, "<message>", _too_large(n_bytes, tl.max_payload_bytes))
+    if tl.list_caps:
+        _check_list_caps(name, body, tl.list_caps)
+    _check_time(name, body, limits)
+
+
+def _too_large(n_bytes: int, cap: int) -> str:
+    return f"{n_bytes} bytes exceed the limit of {cap} bytes for this message type"
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Everything decode needs to know about one message class, looked up once."""
+
+    checkers: tuple[tuple[str, Checker], ...]
+    n_keys: int
+    known: frozenset[str]
+    has_check: bool
+    #: build instances from the validated values directly: what the generated ``__init__`` of a
+    #: frozen dataclass without ``__post_init__`` does, without its per-field ``object.__setattr__``
+    direct_init: bool
+
+
+_PLANS: dict[type, _Plan] = {}   # a cache, filled on first use of each class
+
+
+def _plan(cls: type) -> _Plan:
+    plan = _PLANS.get(cls)
+    if plan is None:
+        direct = (not hasattr(cls, "__post_init__") and "__slots__" not in cls.__dict__
+                  and all(f.init for f in dataclasses.fields(cls)))
+        plan = _PLANS[cls] = _Plan(_checkers(cls), len(_field_names(cls)) + 2, _known_keys(cls),
+                                   callable(getattr(cls, "check", None)), direct)
+    return plan
+
+
+def decode(payload: bytes | bytearray | memoryview, expected: type[T] | None = None, *,
+           limits: WireLimits = GENERIC) -> T:
+    """Decode and validate msgpack bytes into a message object; anything else is ProtocolError.
 
     ``expected``: the type the topic carries; a message of another schema is rejected.
+    ``limits``: the run's wire limits (``thermalsim.protocols.limits``), checked before any
+    element is looked at: payload size, list and string lengths, no binary or extension
+    values, map keys str only and unique, the tick window. The default, ``GENERIC``, bounds
+    only what no run needs.
     """
-    label = expected.SCHEMA_NAME if expected is not None else "<unknown>"
+    if expected is not None:
+        label = expected.SCHEMA_NAME
+        tl: TypeLimits | None = limits.for_type(label)
+        cap = tl.max_payload_bytes      # type: ignore[union-attr]
+    else:
+        label, tl, cap = "<unknown>", None, limits.max_payload_bytes
+    n_bytes = len(payload)
+    if n_bytes > cap:
+        raise ProtocolError(label, "<message>", _too_large(n_bytes, cap))
+    b0 = payload[0] if n_bytes else 0
+    declared = b0 & 0x0F if 0x80 <= b0 <= 0x8F else _map_size(payload)    # fixmap: every message today
+    if declared is None:
+        raise ProtocolError(label, "<message>", _not_a_map(payload))
     try:
-        body = msgpack.unpackb(payload, raw=False, strict_map_key=True)
+        body = limits.unpackb(payload)
     except Exception as exc:  # msgpack raises several unrelated types
-        raise ProtocolError(label, "<message>", f"not valid msgpack: {exc}") from None
-    if not isinstance(body, dict):
-        raise ProtocolError(label, "<message>", f"expected a msgpack map, got {type(body).__name__}")
+        raise ProtocolError(label, "<message>", _unpack_reason(exc, limits)) from None
+    if type(body) is not dict or len(body) != declared:
+        raise ProtocolError(label, "<message>", "a map key appears more than once")
     name = body.get("schema")
-    if not isinstance(name, str) or name not in _REGISTRY:
-        raise ProtocolError(label, "schema", f"unknown schema {name!r}")
-    cls = _REGISTRY[name]
+    cls = _REGISTRY.get(name) if type(name) is str else None
+    if cls is None:
+        raise ProtocolError(label, "schema", f"unknown schema {_brief(name)}")
     if expected is not None and cls is not expected:
-        raise ProtocolError(label, "schema", f"this topic carries {expected.SCHEMA_NAME}, got {name}")
+        raise ProtocolError(label, "schema", f"this topic carries {label}, got {name}")
+    if tl is None:
+        tl = limits.for_type(name)
+        if n_bytes > tl.max_payload_bytes:
+            raise ProtocolError(name, "<message>", _too_large(n_bytes, tl.max_payload_bytes))
     version = body.get("schema_version")
-    if isinstance(version, bool) or not isinstance(version, int):
-        raise ProtocolError(name, "schema_version", f"expected int, got {version!r}")
-    if version != cls.SCHEMA_VERSION:
+    if type(version) is not int or version != cls.SCHEMA_VERSION:
+        if type(version) is not int:
+            raise ProtocolError(name, "schema_version", f"expected int, got {_brief(version)}")
         raise ProtocolError(name, "schema_version", f"version {version} is not supported (ours: {cls.SCHEMA_VERSION})")
-    if len(body) != len(_field_names(cls)) + 2:
-        unknown = sorted(set(body) - set(_field_names(cls)) - {"schema", "schema_version"})
-        if unknown:
-            raise ProtocolError(name, unknown[0], "unknown field")
+    plan = _PLANS.get(cls) or _plan(cls)
+    if len(body) != plan.n_keys:
+        _reject_keys(name, body, plan.known)
+    if tl.list_caps:
+        _check_list_caps(name, body, tl.list_caps)
+    _check_time(name, body, limits)
     kwargs: dict[str, Any] = {}
-    for fname, check in _checkers(cls):
-        if fname not in body:
-            raise ProtocolError(name, fname, "required field is missing")
-        kwargs[fname] = check(fname, body[fname])
-    msg = cls(**kwargs)
-    post = getattr(msg, "check", None)
-    if post is not None:
-        post()
+    fname = ""
+    try:
+        for fname, check in plan.checkers:
+            kwargs[fname] = check(fname, body[fname])
+    except KeyError:
+        raise ProtocolError(name, fname, "required field is missing") from None
+    if plan.direct_init:
+        msg = object.__new__(cls)
+        msg.__dict__.update(kwargs)
+    else:
+        msg = cls(**kwargs)
+    if plan.has_check:
+        msg.check()
     return msg
+
+
+def _reject_keys(name: str, body: dict[Any, Any], known: frozenset[str]) -> None:
+    """The map has other keys than the schema's: name a non-string or unknown key."""
+    for key in body:
+        if type(key) is not str:
+            raise ProtocolError(name, "<message>", f"map key {_brief(key)} is not a string")
+    unknown = sorted(k for k in body if k not in known)
+    if unknown:
+        raise ProtocolError(name, unknown[0][:80], "unknown field")
 
 
 def _json_type(tp: Any, meta: dict[str, Any]) -> dict[str, Any]:
