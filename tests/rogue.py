@@ -121,11 +121,11 @@ def forged_control(facts: RunFacts) -> Iterator[tuple[str, bytes]]:
             comfort_slack_k=0.0, planned_heater_duty=(), planned_fan_effect_pmv=(), note="forged"))
 
 
-def cold_rooms(facts: RunFacts) -> Iterator[tuple[str, bytes]]:
+def cold_rooms(facts: RunFacts, hours: tuple[int, int] = (9, 18)) -> Iterator[tuple[str, bytes]]:
     """plant/rooms at 15 degC for every tick of occupied hours (09:00-18:00)."""
     n = len(facts.room_ids)
     for tick in range(facts.n_ticks):
-        if 9 * 3600 <= (tick * TICK_S) % 86400 < 18 * 3600:
+        if hours[0] * 3600 <= (tick * TICK_S) % 86400 < hours[1] * 3600:
             yield "plant/rooms", encode(RoomStates(
                 **_hdr(facts, tick, "plant"), room_ids=facts.room_ids, t_oc_c=(15.0,) * n, t_un_c=(15.0,) * n,
                 t_base_c=(15.0,) * n, delta_k=(0.0,) * n, t_return_c=15.0, model="two-region-conserving"))
