@@ -22,7 +22,6 @@ import math
 import reprlib
 import typing
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any, TypeVar
 
 import msgpack
@@ -31,7 +30,7 @@ from thermalsim.protocols.limits import GENERIC, MIN_INT, TypeLimits, WireLimits
 
 T = TypeVar("T")
 
-_REGISTRY: dict[str, type] = {}
+_REGISTRY: dict[str, type[Any]] = {}
 
 
 class ProtocolError(ValueError):
@@ -53,13 +52,12 @@ def register(cls: type[T]) -> type[T]:
     return cls
 
 
-def message_types() -> dict[str, type]:
+def message_types() -> dict[str, type[Any]]:
     return dict(_REGISTRY)
 
 
-@lru_cache(maxsize=None)
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+def _hints(cls: type[Any]) -> dict[str, Any]:
+    return _plan(cls).hints
 
 
 def _brief(value: Any) -> str:
@@ -131,8 +129,11 @@ def _fast_scalar(schema: str, tp: Any, meta: dict[str, Any]) -> typing.Callable[
             return _check_scalar(schema, path, float, v, meta)
         return check_float
     if tp is int:
+        assert lo is not None and hi is not None     # every integer field has both bounds (_bounded)
+        lo_i, hi_i = int(lo), int(hi)
+
         def check_int(path: str, v: Any) -> Any:
-            if type(v) is int and lo <= v <= hi:
+            if type(v) is int and lo_i <= v <= hi_i:
                 return v
             return _check_scalar(schema, path, int, v, meta)
         return check_int
@@ -156,20 +157,12 @@ def _compile(schema: str, tp: Any, meta: dict[str, Any]) -> Checker:
     return _fast_scalar(schema, tp, _bounded(meta, tp))
 
 
-@lru_cache(maxsize=None)
-def _checkers(cls: type) -> tuple[tuple[str, Checker], ...]:
-    hints = _hints(cls)
-    return tuple((f.name, _compile(cls.SCHEMA_NAME, hints[f.name], dict(f.metadata))) for f in dataclasses.fields(cls))
+def _checkers(cls: type[Any]) -> tuple[tuple[str, Checker], ...]:
+    return _plan(cls).checkers
 
 
-@lru_cache(maxsize=None)
-def _field_names(cls: type) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls))
-
-
-@lru_cache(maxsize=None)
-def _known_keys(cls: type) -> frozenset[str]:
-    return frozenset((*_field_names(cls), "schema", "schema_version"))
+def _field_names(cls: type[Any]) -> tuple[str, ...]:
+    return _plan(cls).field_names
 
 
 def validate(msg: Any) -> None:
@@ -306,6 +299,8 @@ def _too_large(n_bytes: int, cap: int) -> str:
 class _Plan:
     """Everything decode needs to know about one message class, looked up once."""
 
+    hints: dict[str, Any]
+    field_names: tuple[str, ...]
     checkers: tuple[tuple[str, Checker], ...]
     n_keys: int
     known: frozenset[str]
@@ -315,15 +310,19 @@ class _Plan:
     direct_init: bool
 
 
-_PLANS: dict[type, _Plan] = {}   # a cache, filled on first use of each class
+_PLANS: dict[type[Any], _Plan] = {}   # a cache, filled on first use of each class
 
 
-def _plan(cls: type) -> _Plan:
+def _plan(cls: type[Any]) -> _Plan:
     plan = _PLANS.get(cls)
     if plan is None:
-        direct = (not hasattr(cls, "__post_init__") and "__slots__" not in cls.__dict__
-                  and all(f.init for f in dataclasses.fields(cls)))
-        plan = _PLANS[cls] = _Plan(_checkers(cls), len(_field_names(cls)) + 2, _known_keys(cls),
+        fields = dataclasses.fields(cls)
+        hints = typing.get_type_hints(cls)
+        names = tuple(f.name for f in fields)
+        checkers = tuple((f.name, _compile(cls.SCHEMA_NAME, hints[f.name], dict(f.metadata))) for f in fields)
+        direct = not hasattr(cls, "__post_init__") and "__slots__" not in cls.__dict__ and all(f.init for f in fields)
+        plan = _PLANS[cls] = _Plan(hints, names, checkers, len(names) + 2,
+                                   frozenset((*names, "schema", "schema_version")),
                                    callable(getattr(cls, "check", None)), direct)
     return plan
 
@@ -338,10 +337,11 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[T] | None = N
     values, map keys str only and unique, the tick window. The default, ``GENERIC``, bounds
     only what no run needs.
     """
+    tl: TypeLimits | None
     if expected is not None:
-        label = expected.SCHEMA_NAME
-        tl: TypeLimits | None = limits.for_type(label)
-        cap = tl.max_payload_bytes      # type: ignore[union-attr]
+        label: str = getattr(expected, "SCHEMA_NAME")
+        tl = limits.for_type(label)
+        cap = tl.max_payload_bytes
     else:
         label, tl, cap = "<unknown>", None, limits.max_payload_bytes
     n_bytes = len(payload)
@@ -357,10 +357,11 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[T] | None = N
         raise ProtocolError(label, "<message>", _unpack_reason(exc, limits)) from None
     if type(body) is not dict or len(body) != declared:
         raise ProtocolError(label, "<message>", "a map key appears more than once")
-    name = body.get("schema")
-    cls = _REGISTRY.get(name) if type(name) is str else None
+    raw_name = body.get("schema")
+    cls = _REGISTRY.get(raw_name) if type(raw_name) is str else None
     if cls is None:
-        raise ProtocolError(label, "schema", f"unknown schema {_brief(name)}")
+        raise ProtocolError(label, "schema", f"unknown schema {_brief(raw_name)}")
+    name: str = cls.SCHEMA_NAME
     if expected is not None and cls is not expected:
         raise ProtocolError(label, "schema", f"this topic carries {label}, got {name}")
     if tl is None:
@@ -385,6 +386,7 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[T] | None = N
             kwargs[fname] = check(fname, body[fname])
     except KeyError:
         raise ProtocolError(name, fname, "required field is missing") from None
+    msg: Any
     if plan.direct_init:
         msg = object.__new__(cls)
         msg.__dict__.update(kwargs)
@@ -420,7 +422,7 @@ def _json_type(tp: Any, meta: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def json_schema(cls: type) -> dict[str, Any]:
+def json_schema(cls: type[Any]) -> dict[str, Any]:
     """JSON Schema (draft 2020-12) of a message type, as stored in the MCAP schema records."""
     props: dict[str, Any] = {
         "schema": {"const": cls.SCHEMA_NAME},

@@ -202,7 +202,7 @@ def _list_depth(tp: Any) -> int:
     return depth
 
 
-def type_limits(cls: type, shape: RunShape) -> TypeLimits:
+def type_limits(cls: type[Any], shape: RunShape) -> TypeLimits:
     """The declared maximum of one message type in a run of ``shape``."""
     hints = typing.get_type_hints(cls)
     dims = FIELD_DIMENSIONS.get(cls.SCHEMA_NAME, {})
@@ -223,7 +223,7 @@ def type_limits(cls: type, shape: RunShape) -> TypeLimits:
     return TypeLimits(total, caps_by_field)
 
 
-def run_limits(shape: RunShape, message_types: Mapping[str, type]) -> WireLimits:
+def run_limits(shape: RunShape, message_types: Mapping[str, type[Any]]) -> WireLimits:
     """Limits for every message type of a run; ticks 0..n_ticks."""
     types = {name: type_limits(cls, shape) for name, cls in message_types.items()}
     widest_map = max([len(dataclasses.fields(cls)) + 2 for cls in message_types.values()], default=2)

@@ -17,10 +17,11 @@ from thermalsim.protocols import ProtocolError, decode, encode
 from thermalsim.protocols.limits import GENERIC, limits_for
 
 N_CASES = 12_000
-#: per-case bounds, generous for a loaded shared machine: the slowest case under a run's limits
-#: takes ~25 ms on a quiet one (a valid day plan), under the generic limits ~0.1 s
-MAX_S_RUN_LIMITS = 1.0
-MAX_S_GENERIC = 3.0
+#: per-case bounds in CPU seconds of this thread (wall time on a shared machine includes other
+#: processes' turns), generous: the slowest case under a run's limits (a valid day plan) takes
+#: ~2 ms, under the generic limits ~25 ms
+MAX_S_RUN_LIMITS = 0.25
+MAX_S_GENERIC = 1.0
 
 
 def test_every_case_is_a_message_or_a_protocol_error() -> None:
@@ -31,7 +32,7 @@ def test_every_case_is_a_message_or_a_protocol_error() -> None:
     for case in fuzz_cases(seed=20260110, n=N_CASES):
         n += 1
         for label, limits, expected in (("run", run, case.expected), ("generic", GENERIC, None)):
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             try:
                 msg = decode(case.payload, expected, limits=limits)
             except ProtocolError as exc:
@@ -43,10 +44,10 @@ def test_every_case_is_a_message_or_a_protocol_error() -> None:
                     assert type(msg) is expected
                 # whatever decode accepts is a complete, valid message: it encodes again, identically typed
                 assert decode(encode(msg), type(msg), limits=limits) == msg
-            dt = time.perf_counter() - t0
+            dt = time.thread_time() - t0
             slowest[label] = max(slowest[label], dt)
             assert dt < (MAX_S_RUN_LIMITS if label == "run" else MAX_S_GENERIC), \
-                f"{case.kind} case of {len(case.payload)} bytes took {dt:.3f} s ({label} limits)"
+                f"{case.kind} case of {len(case.payload)} bytes took {dt:.3f} s CPU ({label} limits)"
     assert n == N_CASES
     # the corpus really exercises both outcomes: every hostile kind is rejected at least sometimes,
     # and every valid message is accepted
