@@ -14,6 +14,7 @@ completes, and its data stream and KPIs equal the clean run's.
 """
 from __future__ import annotations
 
+import importlib.util
 import threading
 import time
 from pathlib import Path
@@ -94,12 +95,21 @@ def assert_like_clean(res: Any, clean: Path) -> None:
     assert (run.power_kw == ref.power_kw).all() and (run.t_oc_c == ref.t_oc_c).all()
 
 
+def _template() -> str:
+    """The scenario template of tests/conftest.py (loaded by path: every test folder has a
+    module named conftest)."""
+    spec = importlib.util.spec_from_file_location("tests_root_conftest", Path(__file__).with_name("conftest.py"))
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return str(module.TEMPLATE)
+
+
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    from conftest import TEMPLATE
     folder = tmp_path_factory.mktemp("rogue")
     path = folder / "rogue.toml"
-    path.write_text(TEMPLATE.format(name="rogue", date="2016-01-15", hours=HOURS, seed=7, season="winter",
+    path.write_text(_template().format(name="rogue", date="2016-01-15", hours=HOURS, seed=7, season="winter",
                                     weather="kitchener-waterloo-2016-01", error=0.0, pattern=0, controller="reactive",
                                     spot="true"))
     clean = run_inprocess(load_scenario(path), folder / "clean" / "run.mcap", progress=False)
