@@ -34,13 +34,16 @@ HOT = ("thermalsim.RoomStates", "thermalsim.SpotCommand", "thermalsim.WeatherAct
        "thermalsim.AhuState", "thermalsim.Tick")
 
 
-def cpu_us(fn: Callable[[], Any], number: int, repeat: int) -> float:
-    best = float("inf")
+def cpu_us(fns: list[Callable[[], Any]], number: int, repeat: int) -> list[float]:
+    """Best CPU microseconds per call of each function; the functions take turns in every
+    round, so a change of machine load hits them alike."""
+    best = [float("inf")] * len(fns)
     for _ in range(repeat):
-        t0 = time.process_time()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.process_time() - t0) / number * 1e6)
+        for i, fn in enumerate(fns):
+            t0 = time.process_time()
+            for _ in range(number):
+                fn()
+            best[i] = min(best[i], (time.process_time() - t0) / number * 1e6)
     return best
 
 
@@ -79,12 +82,14 @@ def main() -> None:
         cls = type(msg)
         raw = codec.encode(msg)
         kw = {"limits": limits} if limits is not None else {}
-        t_floor = cpu_us(lambda: msgpack.unpackb(raw, raw=False), args.number, args.repeat)
-        t_dec = cpu_us(lambda: codec.decode(raw, cls, **kw), args.number, args.repeat)
-        t_enc = cpu_us(lambda: codec.encode(msg), args.number, args.repeat)
+        fns: list[Callable[[], Any]] = [lambda: msgpack.unpackb(raw, raw=False), lambda: codec.decode(raw, cls, **kw),
+                                        lambda: codec.encode(msg)]
+        if base:
+            fns.append(lambda: base.decode(raw, cls))
+        t_floor, t_dec, t_enc, *rest = cpu_us(fns, args.number, args.repeat)
         line = f"{name.split('.')[-1]:<28}{len(raw):>7}{t_floor:>12.2f}{t_dec:>11.2f}{t_dec / t_floor:>10.2f}{t_enc:>11.2f}"
         if base:
-            t_base = cpu_us(lambda: base.decode(raw, cls), args.number, args.repeat)
+            t_base = rest[0]
             line += f"{t_base:>13.2f}{t_dec / t_base:>10.2f}"
             if name in HOT:
                 hot_base += t_base
