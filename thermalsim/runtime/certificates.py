@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
-from thermalsim.outputs import OutputError, ensure_dir
+from thermalsim.outputs import OutputError, ensure_dir, write_bytes
 
 
 @dataclass(frozen=True)
@@ -120,9 +120,8 @@ def make_tls_files(folder: str | Path, hosts: Iterable[str], *, days: int = 30) 
     os.chmod(out, 0o700)
     authority = make_authority(days=days)
     cert, key = make_leaf(authority, list(hosts), days=days)
-    ca_path = out / "ca.pem"
-    ca_path.write_bytes(authority.cert_pem)
-    (out / "router.pem").write_bytes(cert + authority.cert_pem)
+    ca_path = write_bytes(out / "ca.pem", authority.cert_pem)
+    write_bytes(out / "router.pem", cert + authority.cert_pem)
     write_private(out / "router-key.pem", key)
     # the CA key is not kept: nothing else will ever be signed by this run's CA
     return TlsFiles(ca_path, out / "router.pem", out / "router-key.pem")
