@@ -108,9 +108,10 @@ def interval_map(
     single_region : use paper Eq. 1 (no occupied region, no SPOT heater) instead of Eqs. 4-7
 
     The sums over the substeps m = 0..N-1 are written with the powers a^0..a^(N-1), built by a
-    cumulative product (one multiplication per power instead of a ``pow`` call), and the
-    v-independent factors (powers of b) as vectors: every sum is then one multiply-and-sum over
-    the last axis. No closed form (1 - a^N)/(1 - a) is used: a and b may coincide for some flow.
+    cumulative product (one multiplication per power instead of a ``pow`` call). Every sum is a
+    weighted sum of those powers whose weights do not depend on v (1, m, powers of b), so all six
+    are one batched matrix product of the powers with a (N, 6) weight matrix per room. No closed
+    form (1 - a^N)/(1 - a) is used: a and b may coincide for some flow.
     """
     v = np.asarray(room_flow_m3_s, dtype=float)
     t_ex = np.asarray(t_out_c, dtype=float)
@@ -125,10 +126,26 @@ def interval_map(
     if n > 1:
         pw[..., 1:] = a[..., None]
         np.cumprod(pw[..., 1:], axis=-1, out=pw[..., 1:])
-    pw_m1 = np.zeros_like(pw)                         # a^(m-1) (0 for m = 0)
-    pw_m1[..., 1:] = pw[..., :-1]
-    s_a = pw.sum(-1)
-    d_s_a = (pw_m1 * m).sum(-1) * da
+    # weights w_i of sum_i a^i w_i; a derivative sum_i i a^(i-1) w_i is sum_i a^i (i+1) w_(i+1)
+    def lowered(w: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(w)
+        out[..., :-1] = (m[1:] * w[..., 1:])
+        return out
+    ones = np.ones(n)
+    if single_region:
+        wts = np.stack([ones, lowered(ones)], axis=-1)                 # (N, 2)
+        sums = pw @ wts
+        s_a, d_s_a = sums[..., 0], sums[..., 1] * da
+    else:
+        b = np.broadcast_to(1.0 - tau_s * p.alpha_in / p.c_oc, shape)[..., :1, None]   # (..., 1, 1): flow-free
+        bm = b ** m                                   # b^m, (..., 1, N)
+        geo = (1.0 - bm) / (1.0 - b)                  # sum_{i<m} b^i
+        # sums over m of a^(N-1-m) x_m = sums over i of a^i x_(N-1-i): reverse the v-free factor instead
+        bm_rev, geo_rev = bm[..., 0, ::-1], geo[..., 0, ::-1]
+        ones_b = np.broadcast_to(ones, bm_rev.shape)
+        wts = np.stack([ones_b, bm_rev, geo_rev, lowered(ones_b), lowered(bm_rev), lowered(geo_rev)], axis=-1)  # (..., N, 6)
+        sums = pw @ wts
+        s_a, d_s_a = sums[..., 0], sums[..., 3] * da
     phi = pw[..., -1] * a
     d_phi = n * pw[..., -1] * da
     q_air = p.q_ap + (p.q_oc if single_region else 0.0)
@@ -140,17 +157,11 @@ def interval_map(
         return IntervalMap(phi=phi, psi=zeros, g_u=np.broadcast_to(g_u, shape).copy(), g_s=zeros.copy(),
                            c=s_a * e_lin, d_phi=d_phi, d_psi=zeros.copy(), d_g_u=np.broadcast_to(d_g_u, shape).copy(),
                            d_g_s=zeros.copy(), d_c=d_s_a * e_lin, b_n=zeros.copy(), l_s=zeros.copy(), l_c=zeros.copy())
-    b = np.broadcast_to(1.0 - tau_s * p.alpha_in / p.c_oc, shape)[..., :1, None]   # (..., 1, 1): flow-free
     kappa = np.broadcast_to(tau_s * p.alpha_in / p.c_room, shape)
-    bm = b ** m                                       # b^m, (..., N)
-    geo = (1.0 - bm) / (1.0 - b)                      # sum_{i<m} b^i
-    # sums over m of a^(N-1-m) x_m = sums over i of a^i x_(N-1-i): reverse the v-free factor instead
-    bm_rev, geo_rev = bm[..., ::-1], geo[..., ::-1]
-    i_idx = m                                         # exponent of a in the reversed sums
-    psi = kappa * (pw * bm_rev).sum(-1)
-    d_psi = kappa * (pw_m1 * (i_idx * bm_rev)).sum(-1) * da
-    g_d = kappa * (pw * geo_rev).sum(-1)              # multiplies d
-    d_g_d = kappa * (pw_m1 * (i_idx * geo_rev)).sum(-1) * da
+    psi = kappa * sums[..., 1]
+    d_psi = kappa * sums[..., 4] * da
+    g_d = kappa * sums[..., 2]                        # multiplies d
+    d_g_d = kappa * sums[..., 5] * da
     d_occ = np.broadcast_to(tau_s / p.c_oc * p.q_oc * o, shape)   # d without the heater part
     d_per_s = np.broadcast_to(tau_s / p.c_oc * p.q_he, shape)     # d per unit heater duty
     b_n, l_s, l_c = delta_map(o, p, n_sub=n, tau_s=tau_s, shape=shape)

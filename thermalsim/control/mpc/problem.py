@@ -296,6 +296,7 @@ class Evaluation:
     recirc: np.ndarray            # (H,)
     fan_effect_pmv: np.ndarray    # (n_rooms, H)
     power_kw: np.ndarray          # (H,)
+    mixed_air_c: np.ndarray | None = None   # (H,) T_mx for the plan's r (the best r when the plan has none)
 
     @property
     def max_violation(self) -> float:
@@ -368,11 +369,12 @@ def static_data(problem: MpcProblem) -> StaticData:
 
 
 def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = None,
-             interval: IntervalMap | None = None) -> Evaluation:
+             interval: IntervalMap | None = None, states: tuple[np.ndarray, np.ndarray] | None = None) -> Evaluation:
     """Objective and constraint violations of ``plan`` on the true nonlinear model.
 
-    ``static`` (``static_data(problem)``) and ``interval`` (the composed map at the plan's room
-    flows) may be passed in when already computed; the result does not depend on it."""
+    ``static`` (``static_data(problem)``), ``interval`` (the composed map at the plan's room
+    flows) and ``states`` (T, Delta of the plan from ``simulate``) may be passed in when already
+    computed; the result does not depend on it."""
     sd = static if static is not None else static_data(problem)
     n, h = problem.n_rooms, problem.horizon
     f = np.asarray(plan.flow_m3_s, dtype=float)
@@ -380,9 +382,12 @@ def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = Non
     u = np.asarray(plan.supply_temp_c, dtype=float)
     s = np.asarray(plan.heater_duty, dtype=float)
     t_out = sd.t_out_c
-    t, d = simulate(np.asarray(problem.t0_c, float), np.asarray(problem.delta0_k, float), v_room, u, s, t_out, sd.occ,
-                    sd.params, n_sub=problem.n_sub, tau_s=problem.tau_s, single_region=problem.single_region,
-                    interval=interval)
+    if states is None:
+        t, d = simulate(np.asarray(problem.t0_c, float), np.asarray(problem.delta0_k, float), v_room, u, s, t_out,
+                        sd.occ, sd.params, n_sub=problem.n_sub, tau_s=problem.tau_s,
+                        single_region=problem.single_region, interval=interval)
+    else:
+        t, d = states
     t_ret = 0.5 * (t[:, :-1] + t[:, 1:]).mean(axis=0)
     if plan.recirc is None:
         r, t_mx = best_mixing(problem, u, t_ret, t_out)
@@ -434,4 +439,5 @@ def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = Non
         objective=energy + penalty, energy_kwh=energy, comfort_slack_sum_k=cs_sum,
         comfort_slack_max_k=cs_max, limit_slack_max_k=float(lim.max()),
         bound_violation=max(0.0, float(max(bv))), t_c=t, delta_k=d, recirc=r, fan_effect_pmv=w, power_kw=power,
+        mixed_air_c=t_mx,
     )

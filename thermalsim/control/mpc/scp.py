@@ -41,7 +41,7 @@ import numpy as np
 
 from thermalsim.control.mpc.dynamics import IntervalMap, interval_map, simulate
 from thermalsim.control.mpc.lp import FAN_TANGENTS_M3_S, HighsLpArrays, LpLayout, LpNumbers
-from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, StaticData, best_mixing, evaluate, static_data
+from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, StaticData, evaluate, static_data
 
 GUARD_STATUS = "wallclock-guard"
 
@@ -75,6 +75,10 @@ class ScpOptions:
     # LP only (the last trust-region LP of a decision has a small radius, its basis fits the next first
     # one badly: 2x the simplex iterations for SA in winter, measured on a closed-loop day)
     carry_bases: tuple[str, ...] = ("polish",)
+    # simplex variant of the fixed-flow LP: "auto" = primal when the SPOT heater is in the LP (SA in
+    # winter: the shifted basis there is closer to primal than to dual feasibility; 1,646 -> 835
+    # simplex iterations per decision on a closed-loop day), dual otherwise; "dual" | "primal"
+    polish_simplex: str = "auto"
 
 
 @dataclass
@@ -165,13 +169,18 @@ class ScpSolver:
         # one HiGHS instance per LP kind, so that each keeps its own model and basis: a trust-region LP
         # re-solved at the same iterate (after a rejected step) is a bounds-only change there
         self.highs_by_kind = {kind: self._new_highs() for kind in ("polish", "tr")}
+        if self.opt.polish_simplex not in ("auto", "dual", "primal"):
+            raise ValueError(f"ScpOptions.polish_simplex must be 'auto', 'dual' or 'primal', got {self.opt.polish_simplex!r}")
+        if self.opt.polish_simplex == "primal" or (self.opt.polish_simplex == "auto" and self.layout.heater):
+            self.highs_by_kind["polish"].setOptionValue("simplex_strategy", 4)       # primal simplex
         self.highs = self.highs_by_kind["tr"]
         self._loaded: dict[str, tuple[int, HighsLpArrays]] = {}      # kind -> (iterate serial, its LP)
         self._serial = 0
-        self._status_lut = [highspy.HighsBasisStatus(i) for i in range(5)]
+        self._status_lut = np.array([highspy.HighsBasisStatus(i) for i in range(5)], dtype=object)
         self._continuous = np.zeros(self.layout.n_cols, dtype=np.int32)   # integrality: all continuous
         self.build_s = time.perf_counter() - t0
         self.trace: list | None = None
+        self._numbers_memo: tuple[int, float | None, LpNumbers] | None = None
 
     def _new_highs(self) -> highspy.Highs:
         hs = highspy.Highs()
@@ -191,20 +200,32 @@ class ScpSolver:
 
     # ------------------------------------------------------------------ iterates
     def _iterate(self, pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
-                 reseat_u: bool = True) -> Iterate:
+                 reseat_u: bool = True, interval: IntervalMap | None = None) -> Iterate:
+        """The iterate of controls (v, u, s) on the true model; ``interval``: the composed map at these
+        flows if already known (a fixed-flow LP's result has the flows of its linearisation point)."""
         v = np.asarray(v, float)
-        v_room = v[sd.room_channel] * sd.room_share[:, None]
-        mp = interval_map(v_room, sd.t_out_c[None, :], sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
-                          single_region=pb.single_region)
+        if interval is None:
+            v_room = v[sd.room_channel] * sd.room_share[:, None]
+            interval = interval_map(v_room, sd.t_out_c[None, :], sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
+                                    single_region=pb.single_region)
+        mp = interval
         u = np.asarray(u, float)
         s = np.asarray(s, float)
+        t0, d0 = np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float)
+        states = simulate(t0, d0, None, u, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
+                          single_region=pb.single_region, interval=mp)
         if reseat_u:
-            u = free_u_where_no_flow(pb, sd, v, u, s, mp)
-        ev = evaluate(pb, Plan(v, u, s), static=sd, interval=mp)
-        t_ret = 0.5 * (ev.t_c[:, :-1] + ev.t_c[:, 1:]).mean(axis=0)
-        _, t_mx = best_mixing(pb, u, t_ret, sd.t_out_c)
+            u_new = free_u_where_no_flow(pb, sd, v, u, s, mp, t_c=states[0])
+            # u enters the states only through g_u, which is exactly 0 where no flow: re-simulate only
+            # if a re-seated interval carries a (tiny) flow
+            if u_new is not u and np.any(v.sum(axis=0)[u_new != u] != 0.0):
+                states = simulate(t0, d0, None, u_new, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub,
+                                  tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+            u = u_new
+        ev = evaluate(pb, Plan(v, u, s), static=sd, interval=mp, states=states)
         self._serial += 1
-        return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=t_mx, ev=ev, interval=mp, serial=self._serial)
+        return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=ev.mixed_air_c, ev=ev, interval=mp,
+                       serial=self._serial)
 
     def _start(self, pb: MpcProblem, sd: StaticData, warm: Plan | None) -> Iterate:
         if warm is None:
@@ -225,6 +246,14 @@ class ScpSolver:
     def numbers(self, pb: MpcProblem, sd: StaticData, it: Iterate, radius: float | None) -> LpNumbers:
         """Every number of the LP linearised at ``it``: trust region ``radius`` [m^3/s], or the
         fixed-flow (polish) LP for ``radius=None``."""
+        memo = self._numbers_memo
+        if memo is not None and memo[0] == it.serial and memo[1] == radius:
+            return memo[2]            # the certificate and the trust-region LP at one iterate share them
+        x = self._numbers(pb, sd, it, radius)
+        self._numbers_memo = (it.serial, radius, x)
+        return x
+
+    def _numbers(self, pb: MpcProblem, sd: StaticData, it: Iterate, radius: float | None) -> LpNumbers:
         lay = self.layout
         n, h = pb.n_rooms, pb.horizon
         mp = it.interval
@@ -233,8 +262,7 @@ class ScpSolver:
         g_v = d_dv * sd.room_share[:, None]
         delta0 = sd.delta_free_k
         rhs = mp.c - g_v * it.v[sd.room_channel] + mp.psi * delta0[:, :-1]
-        t_ret = 0.5 * (it.t[:, :-1] + it.t[:, 1:]).mean(axis=0)
-        sig = np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
+        sig = mixing_sign(it, sd)
         v_tot = it.v.sum(axis=0)
         u_lo = np.full(h, pb.supply_temp_min_c)
         u_hi = np.full(h, pb.supply_temp_max_c)
@@ -325,8 +353,8 @@ class ScpSolver:
         (a basis read off a point has the wrong number of basic variables where it is degenerate)."""
         b = highspy.HighsBasis()
         lut = self._status_lut
-        b.col_status = [lut[i] for i in col_status.tolist()]
-        b.row_status = [lut[i] for i in row_status.tolist()]
+        b.col_status = lut[col_status].tolist()
+        b.row_status = lut[row_status].tolist()
         b.valid = True
         b.alien = True
         return b
@@ -429,7 +457,7 @@ class ScpSolver:
             if not res.ok:
                 return at, None
             sol = self._read(res)
-            cand = self._iterate(pb, sd, at.v, sol["u"], sol["s"])
+            cand = self._iterate(pb, sd, at.v, sol["u"], sol["s"], interval=at.interval)
             if cand.merit <= bound + 1e-9 * max(1.0, abs(bound)):
                 return cand, res
             return at, None
@@ -504,7 +532,7 @@ class ScpSolver:
                 break
         if o.polish and not status.startswith("solver-error") and status not in (GUARD_STATUS, "lp-limit"):
             known = polish_known or (last_polish is not None and
-                                     np.array_equal(self.numbers(pb, sd, it, None).sig, last_polish.numbers.sig))
+                                     np.array_equal(mixing_sign(it, sd), last_polish.numbers.sig))
             if known:
                 n_skipped += 1
             elif guard() is None:
@@ -651,8 +679,15 @@ def _status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float 
     return out
 
 
+def mixing_sign(it: Iterate, sd: StaticData) -> np.ndarray:
+    """(H,) sign of T_ret - T_ex at the iterate: which side of the outdoor air the mixed-air segment
+    lies (docs/mpc.md §2, recirculation), +1 where T_ret >= T_ex."""
+    t_ret = 0.5 * (it.t[:, :-1] + it.t[:, 1:]).mean(axis=0)
+    return np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
+
+
 def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
-                         mp: IntervalMap) -> np.ndarray:
+                         mp: IntervalMap, t_c: np.ndarray | None = None) -> np.ndarray:
     """Re-seat u of every hour block without any flow where a flow would be useful (docs/mpc.md §3 step 2).
 
     Where V = 0 the value of u changes nothing, but it sets the LP's linearisation: the flow's
@@ -663,6 +698,10 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
 
     * rooms below the lower edge of their comfort band (heating): u = u_max;
     * otherwise (cooling): u = T_ex if the outdoor air is cooler than the rooms (free cooling), else u_min.
+
+    ``t_c``: the room temperatures (n, H+1) of the plan if already simulated (u changes nothing
+    where there is no flow, so they are those of the returned plan too). Returns ``u`` itself
+    (the same object) when nothing is re-seated.
     """
     vt = np.asarray(v, float).sum(axis=0)
     nb = sd.new_block.copy()
@@ -676,8 +715,10 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
     if not empty:
         return u
     u = u.copy()
-    t, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,
-                    sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+    if t_c is None:
+        t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,
+                          sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+    t = t_c
     t_low = float(np.mean(pb.t_low_c))
     for b in empty:
         ks = np.flatnonzero(block == b)
