@@ -145,6 +145,9 @@ class LpLayout:
     a_index: np.ndarray | None = None
     col_shift: np.ndarray | None = None       # new column i takes the old value at col_shift[i]
     row_shift: np.ndarray | None = None
+    entry_col: np.ndarray | None = None       # column of every matrix entry (column-wise order)
+    droppable_rows: np.ndarray | None = None  # comfort and room-limit rows (bool, n_rows): rows by need
+    slack_cols: np.ndarray | None = None      # slack columns of those rows (bool, n_cols)
 
     @classmethod
     def for_problem(cls, pb: MpcProblem, *, fan_tangent_rows: bool = False) -> "LpLayout":
@@ -216,6 +219,15 @@ class LpLayout:
         self.a_index = rows[order].astype(np.int32)
         counts = np.bincount(cols, minlength=self.n_cols)
         self.a_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self.entry_col = np.repeat(np.arange(self.n_cols), counts)
+        self.droppable_rows = np.zeros(self.n_rows, dtype=bool)
+        for name in ("cLo", "cHi", "lLo", "lHi"):
+            if name in self.rows:
+                self.droppable_rows[self.rows[name].ravel()] = True
+        self.slack_cols = np.zeros(self.n_cols, dtype=bool)
+        for name in ("scl", "sch", "sll", "slh", "sl"):
+            if name in self.cols:
+                self.slack_cols[self.cols[name].ravel()] = True
         pairs = cols.astype(np.int64) * self.n_rows + rows
         if np.unique(pairs).size != pairs.size:      # pragma: no cover - a layout bug, not an input error
             raise RuntimeError("duplicate (row, column) entries in the LP pattern")
@@ -429,6 +441,37 @@ class LpLayout:
             row_hi[r["lHi"]] = x.limit_hi
         return HighsLpArrays(offset=offset, col_cost=cost, col_lower=col_lo, col_upper=col_hi, row_lower=row_lo, row_upper=row_hi,
                              a_start=self.a_start, a_index=self.a_index, a_value=a_value)
+
+    def _entry_col(self, lp: "HighsLpArrays") -> np.ndarray:
+        """Column of every entry of ``lp``: the layout's pattern, unless ``lp`` has its own (an LP read
+        back from HiGHS lacks the entries HiGHS dropped as zeros)."""
+        if lp.a_start is self.a_start:
+            return self.entry_col
+        return np.repeat(np.arange(self.n_cols), np.diff(lp.a_start))
+
+    def activity(self, lp: "HighsLpArrays", col: np.ndarray) -> np.ndarray:
+        """Row activities A x of ``lp`` at the column values ``col`` (n_rows,)."""
+        return np.bincount(lp.a_index, weights=lp.a_value * col[self._entry_col(lp)], minlength=self.n_rows)
+
+    def restrict(self, lp: "HighsLpArrays", row_keep: np.ndarray) -> tuple[np.ndarray, "HighsLpArrays"]:
+        """The LP with only the rows ``row_keep`` (bool, n_rows) and without the slack columns that
+        appear in no kept row (docs/mpc.md §3, rows by need); returns (kept columns, the smaller LP).
+
+        A dropped slack column is 0 in the full LP's solution whenever the dropped rows hold there
+        (its cost is >= 0 and it enters no kept row), so the smaller LP's optimum is the full LP's
+        whenever its solution satisfies the dropped rows (``scp.ScpSolver`` checks that)."""
+        entry_col = self._entry_col(lp)
+        entry_kept = row_keep[lp.a_index]
+        col_keep = ~self.slack_cols | (np.bincount(entry_col, weights=entry_kept, minlength=self.n_cols) > 0)
+        entry_kept &= col_keep[entry_col]
+        row_pos = np.cumsum(row_keep) - 1
+        counts = np.bincount(entry_col[entry_kept], minlength=self.n_cols)[col_keep]
+        sub = HighsLpArrays(offset=lp.offset, col_cost=lp.col_cost[col_keep], col_lower=lp.col_lower[col_keep],
+                            col_upper=lp.col_upper[col_keep], row_lower=lp.row_lower[row_keep],
+                            row_upper=lp.row_upper[row_keep],
+                            a_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int32),
+                            a_index=row_pos[lp.a_index[entry_kept]].astype(np.int32), a_value=lp.a_value[entry_kept])
+        return col_keep, sub
 
     def v_column_entries(self, x: LpNumbers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rows, channel-flow column position (nc*H order), value) of every V entry: the V columns alone,

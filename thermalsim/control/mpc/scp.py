@@ -79,6 +79,10 @@ class ScpOptions:
     # winter: the shifted basis there is closer to primal than to dual feasibility; 1,646 -> 835
     # simplex iterations per decision on a closed-loop day), dual otherwise; "dual" | "primal"
     polish_simplex: str = "auto"
+    # rows by need: comfort and room-limit rows farther than this from both bounds at the LP's
+    # linearisation point are left out; the solution is checked against them and any it violates are
+    # added and the LP solved again, so the optimum is the full LP's [K]; <= 0 hands HiGHS every row
+    lp_row_margin_k: float = 3.0
 
 
 @dataclass
@@ -124,9 +128,10 @@ class Iterate:
 
 @dataclass
 class LpSolution:
-    """One LP's result. The primal values are read at once; duals and row activities only when
-    asked for (reading a HiGHS solution vector into numpy costs ~0.1 ms per 1,000 entries), which
-    is valid until the next LP on the same HiGHS instance."""
+    """One LP's result, in the full LP's column and row order (``LpLayout``) whatever rows HiGHS
+    was given (rows by need). The primal values are read at once; duals and row activities only
+    when asked for (reading a HiGHS solution vector into numpy costs ~0.1 ms per 1,000 entries),
+    which is valid until the next LP on the same HiGHS instance."""
 
     ok: bool
     status: str
@@ -136,18 +141,36 @@ class LpSolution:
     seconds: float
     numbers: LpNumbers
     _solution: object = None
+    _row_keep: np.ndarray | None = None     # rows HiGHS had (None: all)
+    _col_keep: np.ndarray | None = None
+    _row_value: np.ndarray | None = None    # full activities, if computed
+    _lp: HighsLpArrays | None = None        # the full LP
+    _layout: LpLayout | None = None
 
     @property
     def row_value(self) -> np.ndarray:
-        return np.asarray(self._solution.row_value)
+        if self._row_value is None:
+            self._row_value = (np.asarray(self._solution.row_value) if self._row_keep is None
+                               else self._layout.activity(self._lp, self.col))
+        return self._row_value
 
     @property
     def row_dual(self) -> np.ndarray:
-        return np.asarray(self._solution.row_dual)
+        y = np.asarray(self._solution.row_dual)
+        if self._row_keep is None:
+            return y
+        out = np.zeros(self._row_keep.size)        # a dropped row does not bind: dual 0
+        out[self._row_keep] = y
+        return out
 
     @property
     def col_dual(self) -> np.ndarray:
-        return np.asarray(self._solution.col_dual)
+        d = np.asarray(self._solution.col_dual)
+        if self._col_keep is None:
+            return d
+        out = self._lp.col_cost.copy()             # a dropped slack column enters only dropped rows
+        out[self._col_keep] = d
+        return out
 
 
 class ScpSolver:
@@ -174,7 +197,9 @@ class ScpSolver:
         if self.opt.polish_simplex == "primal" or (self.opt.polish_simplex == "auto" and self.layout.heater):
             self.highs_by_kind["polish"].setOptionValue("simplex_strategy", 4)       # primal simplex
         self.highs = self.highs_by_kind["tr"]
-        self._loaded: dict[str, tuple[int, HighsLpArrays]] = {}      # kind -> (iterate serial, its LP)
+        # kind -> (iterate serial, its LP, the rows and columns HiGHS has of it)
+        self._loaded: dict[str, tuple[int, HighsLpArrays, np.ndarray, np.ndarray]] = {}
+        self._loaded_cols: dict[int, np.ndarray] = {}                          # id(Highs) -> columns HiGHS has
         self._serial = 0
         self._status_lut = np.array([highspy.HighsBasisStatus(i) for i in range(5)], dtype=object)
         self._continuous = np.zeros(self.layout.n_cols, dtype=np.int32)   # integrality: all continuous
@@ -312,41 +337,96 @@ class ScpSolver:
         return self.layout.assemble(x)
 
     # ------------------------------------------------------------------ LP solve
-    def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays | None, x: LpNumbers, basis: object | None) -> LpSolution:
-        """Pass ``lp`` to ``hs`` (or, for ``lp=None``, only the new flow, u and m bounds of ``x``: the
-        rest of the model in ``hs`` is unchanged) and solve it from ``basis`` (None: the basis in ``hs``)."""
+    def _near_rows(self, lp: HighsLpArrays, act: np.ndarray) -> np.ndarray:
+        """Rows HiGHS gets for an LP whose rows have activities ``act`` at its linearisation point:
+        every row except the comfort and room-limit rows farther than ``lp_row_margin_k`` from both
+        of their bounds there (docs/mpc.md §3, rows by need)."""
+        margin = self.opt.lp_row_margin_k
+        lay = self.layout
+        if margin is None or margin <= 0.0:
+            return np.ones(lay.n_rows, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            near = (act - lp.row_lower <= margin) | (lp.row_upper - act <= margin)
+        return near | ~lay.droppable_rows
+
+    def _full_status(self, basis: object, row_keep: np.ndarray, col_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Status codes of the full LP from a HiGHS basis of the LP restricted to ``row_keep``/``col_keep``:
+        dropped rows basic (they do not bind), dropped slack columns at their lower bound 0."""
+        col = np.zeros(self.layout.n_cols, dtype=np.int64)
+        row = np.ones(self.layout.n_rows, dtype=np.int64)
+        col[col_keep] = np.fromiter((st.value for st in basis.col_status), dtype=np.int64, count=int(col_keep.sum()))
+        row[row_keep] = np.fromiter((st.value for st in basis.row_status), dtype=np.int64, count=int(row_keep.sum()))
+        return col, row
+
+    def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, x: LpNumbers,
+                  basis: object | tuple[np.ndarray, np.ndarray] | None, *, bounds_only: bool = False,
+                  ) -> tuple[LpSolution, np.ndarray, np.ndarray]:
+        """Solve ``lp`` with the rows ``row_keep`` in ``hs`` from ``basis`` (a HiGHS basis of that
+        restricted LP, full status codes, or None: the slack basis, or with ``bounds_only`` the basis
+        in ``hs``, whose model is ``lp`` at the same rows but for the flow, u and m bounds).
+
+        Rows by need: if the solution violates a dropped row (by more than 1e-9), that row and every
+        dropped row within the margin at the solution are added and the LP is solved again from the
+        basis reached (counted in the LP's simplex iterations); so the result is always an optimum of
+        the full LP. Returns the solution and the rows and columns HiGHS had at the end."""
         t0 = time.perf_counter()
-        if lp is None:
-            c = self.layout.cols
-            for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
-                idx = c[name].ravel().astype(np.int32)
-                hs.changeColsBounds(idx.size, idx, np.ascontiguousarray(lo, float).ravel(),
-                                    np.ascontiguousarray(hi, float).ravel())
-        else:
-            hs.passModel(self.layout.n_cols, self.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset,
-                         lp.col_cost, lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper,
-                         lp.a_start, lp.a_index, lp.a_value, self._continuous)
-            if basis is not None:
-                hs.setBasis(basis)
-        hs.run()
-        st = hs.getModelStatus()
-        info = hs.getInfo()
-        its = int(info.simplex_iteration_count)
-        ok = st == highspy.HighsModelStatus.kOptimal
-        if not ok:
-            # numerical trouble from the start basis: solve once more from the slack basis
-            hs.clearSolver()
+        lay = self.layout
+        its = 0
+        col_keep = np.ones(lay.n_cols, dtype=bool)
+        while True:
+            if bounds_only:
+                col_pos = np.cumsum(self._loaded_cols[id(hs)]) - 1
+                col_keep = self._loaded_cols[id(hs)]
+                for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
+                    idx = col_pos[lay.cols[name].ravel()].astype(np.int32)
+                    hs.changeColsBounds(idx.size, idx, np.ascontiguousarray(lo, float).ravel(),
+                                        np.ascontiguousarray(hi, float).ravel())
+            else:
+                if row_keep.all():
+                    col_keep, sub = np.ones(lay.n_cols, dtype=bool), lp
+                else:
+                    col_keep, sub = lay.restrict(lp, row_keep)
+                hs.passModel(sub.col_cost.size, sub.row_lower.size, int(sub.a_index.size), 1, 1, sub.offset,
+                             sub.col_cost, sub.col_lower, sub.col_upper, sub.row_lower, sub.row_upper,
+                             sub.a_start, sub.a_index, sub.a_value, self._continuous[:sub.col_cost.size])
+                if isinstance(basis, tuple):
+                    basis = self._basis(basis[0][col_keep], basis[1][row_keep])
+                if basis is not None:
+                    hs.setBasis(basis)
+                self._loaded_cols[id(hs)] = col_keep
             hs.run()
             st = hs.getModelStatus()
             info = hs.getInfo()
             its += int(info.simplex_iteration_count)
             ok = st == highspy.HighsModelStatus.kOptimal
-        dt = time.perf_counter() - t0
-        if not ok:
-            return LpSolution(False, str(st), np.inf, np.zeros(0), its, dt, x)
-        sol = hs.getSolution()
-        return LpSolution(True, str(st), float(info.objective_function_value), np.asarray(sol.col_value), its, dt, x,
-                          _solution=sol)
+            if not ok:
+                # numerical trouble from the start basis: solve once more from the slack basis
+                hs.clearSolver()
+                hs.run()
+                st = hs.getModelStatus()
+                info = hs.getInfo()
+                its += int(info.simplex_iteration_count)
+                ok = st == highspy.HighsModelStatus.kOptimal
+            if not ok:
+                return LpSolution(False, str(st), np.inf, np.zeros(0), its, time.perf_counter() - t0, x), row_keep, col_keep
+            sol = hs.getSolution()
+            col = np.zeros(lay.n_cols)
+            col[col_keep] = sol.col_value
+            if row_keep.all():
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x, _solution=sol)
+                break
+            act = lay.activity(lp, col)
+            with np.errstate(invalid="ignore"):
+                violated = ~row_keep & ((act < lp.row_lower - 1e-9) | (act > lp.row_upper + 1e-9))
+            if not violated.any():
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x, _solution=sol,
+                                 _row_keep=row_keep, _col_keep=col_keep, _row_value=act, _lp=lp, _layout=lay)
+                break
+            basis = self._full_status(hs.getBasis(), row_keep, col_keep)
+            row_keep = row_keep | violated | self._near_rows(lp, act)
+            bounds_only = False
+        res.seconds = time.perf_counter() - t0
+        return res, row_keep, col_keep
 
     def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
         """An alien start basis from status codes (``_status``); HiGHS completes and repairs it
@@ -390,7 +470,7 @@ class ScpSolver:
         n_lp = n_simplex = n_skipped = 0
         highs_s = 0.0
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
-        last_basis: object | None = None
+        last_basis: tuple[object, np.ndarray, np.ndarray] | None = None   # HiGHS basis of the last LP, its rows and columns
         carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
@@ -413,39 +493,50 @@ class ScpSolver:
             """Solve one LP of ``kind`` ("polish": flows fixed, "tr": trust region) linearised at ``at``,
             from the best start: the last basis of that kind in this solve, else the previous
             decision's LP of that kind shifted, else the last basis of any kind, else the basis of the
-            iterate's own point. At the iterate already loaded, only the bounds change."""
+            iterate's own point. At the iterate already loaded, only the bounds change. HiGHS gets the
+            rows near their bounds at the iterate, and every row the start basis had (rows by need)."""
             nonlocal n_lp, n_simplex, highs_s, last_basis
             hs = self.highs_by_kind[kind]
             loaded = self._loaded.get(kind)
-            if loaded is not None and loaded[0] == at.serial and kind in bases:
-                lp = loaded[1]
+            c0 = time.process_time()
+            bounds_only = loaded is not None and loaded[0] == at.serial and kind in bases
+            if bounds_only:
+                lp, keep = loaded[1], loaded[2]
                 c = self.layout.cols
                 for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
                     lp.col_lower[c[name]], lp.col_upper[c[name]] = lo, hi
-                passed = None
-                start = None
+                start: object | tuple[np.ndarray, np.ndarray] | None = None
             else:
-                lp = passed = self.lp_arrays(x)
-                start = hs.getBasis() if kind in bases else None
-                if start is None and kind in carried and kind in o.carry_bases:
-                    start = self._basis(*carried.pop(kind))
-                if start is None:
-                    start = last_basis
-                if start is None and o.warm_basis:
-                    col, act = primal_point(self.layout, at, x, lp, sd.delta_free_k)
-                    start = self._basis(_status(col, lp.col_lower, lp.col_upper), _status(act, lp.row_lower, lp.row_upper))
-            c0 = time.process_time()
-            res = self._solve_lp(hs, passed, x, start)
-            self._loaded[kind] = (at.serial, lp)
+                lp = self.lp_arrays(x)
+                col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
+                act = self.layout.activity(lp, col_pt)          # slacks 0: a row's distance from its bounds
+                keep = self._near_rows(lp, act)
+                start, start_keep, start_cols = None, None, None
+                if kind in bases:
+                    start, start_keep, start_cols = hs.getBasis(), loaded[2], loaded[3]
+                elif kind in carried and kind in o.carry_bases:
+                    start = carried.pop(kind)
+                elif last_basis is not None:
+                    start, start_keep, start_cols = last_basis
+                elif o.warm_basis:
+                    col, act_pt = primal_point(self.layout, at, x, lp, sd.delta_free_k)
+                    start = (_status(col, lp.col_lower, lp.col_upper), _status(act_pt, lp.row_lower, lp.row_upper))
+                if start_keep is not None:
+                    grown = keep | start_keep
+                    if not np.array_equal(grown, start_keep):     # the start basis's LP had other rows
+                        start = self._full_status(start, start_keep, start_cols)
+                    keep = grown
+            res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only)
+            self._loaded[kind] = (at.serial, lp, keep, cols)
             if self.trace is not None:
-                self.trace.append((n_lp, kind + ("-bounds" if passed is None else ""), res.simplex_iterations,
+                self.trace.append((n_lp, kind + ("-bounds" if bounds_only else ""), res.simplex_iterations,
                                    time.process_time() - c0, res.status))
             n_lp += 1
             n_simplex += res.simplex_iterations
             highs_s += res.seconds
             if res.ok:
                 bases[kind] = True
-                last_basis = hs.getBasis()
+                last_basis = (hs.getBasis(), keep, cols)
                 if kind in o.carry_bases:
                     last_lp[kind] = (res, lp)
             return res
@@ -610,11 +701,10 @@ def comfort_rows(lay: LpLayout, sd: StaticData, limit_lo: np.ndarray, limit_hi: 
     return out
 
 
-def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
-                 delta_free_k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every column's value at iterate ``it`` in the LP ``x`` (states, coil and fan power, slacks at
-    the violations) and every row's activity: the LP point of the iterate."""
-    c, r = lay.cols, lay.rows
+def structural_point(lay: LpLayout, it: Iterate, x: LpNumbers, delta_free_k: np.ndarray) -> np.ndarray:
+    """Every column's value at iterate ``it`` in the LP ``x`` except the slacks (0): states, heater
+    part of Delta, controls clipped into their LP bounds, coil and fan power."""
+    c = lay.cols
     col = np.zeros(lay.n_cols)
     col[c["T"]] = it.t
     if lay.heater:
@@ -630,12 +720,16 @@ def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
         col[c["pf"]] = x.k_fan * vbar ** 2
     if lay.fan:
         col[c["w"]] = np.clip(it.ev.fan_effect_pmv, 0.0, x.fan_ub)
-    entry_col = np.repeat(np.arange(lay.n_cols), np.diff(lp.a_start))
+    return col
 
-    def activity() -> np.ndarray:
-        return np.bincount(lp.a_index, weights=lp.a_value * col[entry_col], minlength=lay.n_rows)
 
-    act = activity()                              # slacks still 0: the rows' violations give them
+def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
+                 delta_free_k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every column's value at iterate ``it`` in the LP ``x`` (states, coil and fan power, slacks at
+    the violations) and every row's activity: the LP point of the iterate."""
+    c, r = lay.cols, lay.rows
+    col = structural_point(lay, it, x, delta_free_k)
+    act = lay.activity(lp, col)                   # slacks still 0: the rows' violations give them
     with np.errstate(invalid="ignore"):
         short_lo = np.nan_to_num(np.maximum(0.0, lp.row_lower[r["cLo"]] - act[r["cLo"]]), posinf=0.0)
         short_hi = np.nan_to_num(np.maximum(0.0, act[r["cHi"]] - lp.row_upper[r["cHi"]]), posinf=0.0)
@@ -648,7 +742,7 @@ def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
             col[c["scl"]], col[c["sch"]] = short_lo, short_hi
             col[c["sl"]] = np.maximum.reduce([lp.row_lower[r["lLo"]] - act[r["lLo"]],
                                               act[r["lHi"]] - lp.row_upper[r["lHi"]], np.zeros(r["lLo"].shape)])
-    return col, activity()
+    return col, lay.activity(lp, col)
 
 
 def _trust_bounds_binding(pb: MpcProblem, x: LpNumbers, sol: dict[str, np.ndarray], col_dual: np.ndarray,
