@@ -77,3 +77,43 @@ def test_basis_shift_moves_every_block_one_step_in_time() -> None:
     assert np.array_equal(c[lay.cols["u"]], np.r_[np.arange(1, pb.horizon), pb.horizon - 1])
     assert np.array_equal(r[lay.rows["dynT"]][2], np.r_[np.arange(1, pb.horizon), pb.horizon - 1])
     assert np.array_equal(r[lay.rows["cLo"]][1, :, 1], np.r_[np.arange(1, pb.horizon), pb.horizon - 1])
+
+
+def _full_lp_optimum(solver: ScpSolver, lp) -> float:
+    hs = solver._new_highs()
+    hs.passModel(solver.layout.n_cols, solver.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost,
+                 lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value,
+                 solver._continuous)
+    hs.run()
+    return hs.getInfo().objective_function_value
+
+
+@pytest.mark.parametrize("name,margin", [("winter-ns-1200-midday", 3.0), ("summer-sa-1200-midday", 3.0),
+                                         ("winter-sa-0900-morning", 3.0), ("summer-sa-0000-midnight", 0.01),
+                                         ("winter-sa-1700-afternoon", 0.01)])
+def test_rows_by_need_give_the_full_lp_optimum(name: str, margin: float) -> None:
+    """HiGHS gets only the comfort and limit rows within ``margin`` of a bound at the linearisation
+    point; the result is the optimum of the full LP, also when the solution violates a row that was
+    left out (margin 0.01 K: the rows it crosses are added and the LP solved again)."""
+    from thermalsim.control.mpc.scp import ScpOptions, structural_point
+    pb, warm = load_instance(name)
+    solver = ScpSolver(pb, ScpOptions(lp_row_margin_k=margin))
+    sd = static_data(pb)
+    it = solver._start(pb, sd, warm)
+    lay = solver.layout
+    regrown = 0
+    for radius in (None, 0.125, 0.5):
+        x = solver.numbers(pb, sd, it, radius)
+        lp = lay.assemble(x)
+        keep = solver._near_rows(lp, lay.activity(lp, structural_point(lay, it, x, sd.delta_free_k)))
+        assert 0 < keep.sum() < lay.n_rows                 # some rows really are left out
+        res, keep_end, _ = solver._solve_lp(solver._new_highs(), lp, keep, x, None)
+        assert res.ok
+        regrown += int(keep_end.sum() > keep.sum())
+        assert res.objective == pytest.approx(_full_lp_optimum(solver, lp), rel=1e-9, abs=1e-9)
+        act = lay.activity(lp, res.col)                    # the full LP's rows hold at the solution
+        assert max(np.max(lp.row_lower - act), np.max(act - lp.row_upper)) <= 1e-7
+        assert np.array_equal(res.row_value, act) and res.row_dual.shape == (lay.n_rows,)
+        assert np.all(res.row_dual[~keep_end] == 0.0)
+    if margin < 0.1:
+        assert regrown > 0                                 # the re-add path ran
