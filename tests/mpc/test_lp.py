@@ -80,11 +80,15 @@ def test_basis_shift_moves_every_block_one_step_in_time() -> None:
 
 
 def _full_lp_optimum(solver: ScpSolver, lp) -> float:
-    hs = solver._new_highs()
+    """The full LP solved from scratch the robust way (presolve and scaling on), for reference."""
+    import highspy
+    hs = highspy.Highs()
+    hs.setOptionValue("output_flag", False)
     hs.passModel(solver.layout.n_cols, solver.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost,
                  lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value,
                  solver._continuous)
     hs.run()
+    assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
     return hs.getInfo().objective_function_value
 
 
