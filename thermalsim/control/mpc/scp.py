@@ -83,6 +83,7 @@ class ScpOptions:
     # linearisation point are left out; the solution is checked against them and any it violates are
     # added and the LP solved again, so the optimum is the full LP's [K]; <= 0 hands HiGHS every row
     lp_row_margin_k: float = 3.0
+    carry_true_basis: bool = True          # carry HiGHS's basis (else one read off the solution's values)
 
 
 @dataclass
@@ -97,6 +98,7 @@ class ScpResult:
     cpu_s: float
     highs_s: float
     lps_skipped: int = 0               # LPs not solved because their answer was known
+    highs_run_cpu_s: float = 0.0       # CPU time inside HiGHS's run() alone (diagnostics: the rest is Python)
     history: list[float] = field(default_factory=list)
     #: the basis of the last LP of each kind ("polish", "tr") as status codes of (columns, rows),
     #: the warm start of the next decision's first LP of that kind (``solve(..., previous_lp=...)``)
@@ -140,23 +142,33 @@ class LpSolution:
     simplex_iterations: int
     seconds: float
     numbers: LpNumbers
-    _solution: object = None
+    _highs: object = None                   # the instance that solved it (duals are read from it on demand)
+    _generation: int = -1                   # that instance's LP count when this LP was solved
+    _copied: object = None                  # HiGHS's solution copied at solve time (duals needed later)
     _row_keep: np.ndarray | None = None     # rows HiGHS had (None: all)
     _col_keep: np.ndarray | None = None
     _row_value: np.ndarray | None = None    # full activities, if computed
     _lp: HighsLpArrays | None = None        # the full LP
     _layout: LpLayout | None = None
 
+    def _solved(self) -> object:
+        """HiGHS's solution of this LP (copied out only when duals are asked for: ~0.3 ms)."""
+        if self._copied is not None:
+            return self._copied
+        hs, generation = self._highs
+        if generation[0] != self._generation:     # pragma: no cover - a solver bug, not an input error
+            raise RuntimeError("LP duals asked for after another LP was solved on the same HiGHS instance")
+        return hs.getSolution()
+
     @property
     def row_value(self) -> np.ndarray:
         if self._row_value is None:
-            self._row_value = (np.asarray(self._solution.row_value) if self._row_keep is None
-                               else self._layout.activity(self._lp, self.col))
+            self._row_value = self._layout.activity(self._lp, self.col)
         return self._row_value
 
     @property
     def row_dual(self) -> np.ndarray:
-        y = np.asarray(self._solution.row_dual)
+        y = np.asarray(self._solved().row_dual)
         if self._row_keep is None:
             return y
         out = np.zeros(self._row_keep.size)        # a dropped row does not bind: dual 0
@@ -165,7 +177,7 @@ class LpSolution:
 
     @property
     def col_dual(self) -> np.ndarray:
-        d = np.asarray(self._solution.col_dual)
+        d = np.asarray(self._solved().col_dual)
         if self._col_keep is None:
             return d
         out = self._lp.col_cost.copy()             # a dropped slack column enters only dropped rows
@@ -197,15 +209,17 @@ class ScpSolver:
         if self.opt.polish_simplex == "primal" or (self.opt.polish_simplex == "auto" and self.layout.heater):
             self.highs_by_kind["polish"].setOptionValue("simplex_strategy", 4)       # primal simplex
         self.highs = self.highs_by_kind["tr"]
-        # kind -> (iterate serial, its LP, the rows and columns HiGHS has of it)
-        self._loaded: dict[str, tuple[int, HighsLpArrays, np.ndarray, np.ndarray]] = {}
+        # kind -> (iterate serial, its LP, the rows and columns HiGHS has of it, its result)
+        self._loaded: dict[str, tuple[int, HighsLpArrays, np.ndarray, np.ndarray, LpSolution]] = {}
         self._loaded_cols: dict[int, np.ndarray] = {}                          # id(Highs) -> columns HiGHS has
+        self._generation = {id(hs): [0] for hs in self.highs_by_kind.values()}  # LPs solved per instance
         self._serial = 0
         self._status_lut = np.array([highspy.HighsBasisStatus(i) for i in range(5)], dtype=object)
         self._continuous = np.zeros(self.layout.n_cols, dtype=np.int32)   # integrality: all continuous
         self.build_s = time.perf_counter() - t0
         self.trace: list | None = None
         self._numbers_memo: tuple[int, float | None, LpNumbers] | None = None
+        self._run_cpu = 0.0
 
     def _new_highs(self) -> highspy.Highs:
         hs = highspy.Highs()
@@ -349,18 +363,25 @@ class ScpSolver:
             near = (act - lp.row_lower <= margin) | (lp.row_upper - act <= margin)
         return near | ~lay.droppable_rows
 
-    def _full_status(self, basis: object, row_keep: np.ndarray, col_keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Status codes of the full LP from a HiGHS basis of the LP restricted to ``row_keep``/``col_keep``:
-        dropped rows basic (they do not bind), dropped slack columns at their lower bound 0."""
-        col = np.zeros(self.layout.n_cols, dtype=np.int64)
-        row = np.ones(self.layout.n_rows, dtype=np.int64)
-        col[col_keep] = np.fromiter((st.value for st in basis.col_status), dtype=np.int64, count=int(col_keep.sum()))
-        row[row_keep] = np.fromiter((st.value for st in basis.row_status), dtype=np.int64, count=int(row_keep.sum()))
-        return col, row
+    def _full_status(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, col_keep: np.ndarray,
+                     col: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Status codes of the full LP ``lp`` from the basis in ``hs`` of that LP restricted to
+        ``row_keep``/``col_keep``, whose solution has the column values ``col`` and row activities
+        ``act``: HiGHS's basic variables basic, every nonbasic one at its nearer bound, dropped rows
+        basic (they do not bind), dropped slack columns at their lower bound 0. (Reading HiGHS's basic
+        variables costs ~0.1 ms; its basis status lists cost ~1 ms per 10,000 entries to convert.)"""
+        basic = np.asarray(hs.getBasicVariables()[1], dtype=np.int64)
+        cs = _nonbasic_status(col, lp.col_lower, lp.col_upper)
+        rs = _nonbasic_status(act, lp.row_lower, lp.row_upper)
+        cs[~col_keep] = 0
+        rs[~row_keep] = 1
+        cs[np.flatnonzero(col_keep)[basic[basic >= 0]]] = 1
+        rs[np.flatnonzero(row_keep)[-1 - basic[basic < 0]]] = 1
+        return cs, rs
 
     def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, x: LpNumbers,
                   basis: object | tuple[np.ndarray, np.ndarray] | None, *, bounds_only: bool = False,
-                  ) -> tuple[LpSolution, np.ndarray, np.ndarray]:
+                  keep_duals: bool = False) -> tuple[LpSolution, np.ndarray, np.ndarray]:
         """Solve ``lp`` with the rows ``row_keep`` in ``hs`` from ``basis`` (a HiGHS basis of that
         restricted LP, full status codes, or None: the slack basis, or with ``bounds_only`` the basis
         in ``hs``, whose model is ``lp`` at the same rows but for the flow, u and m bounds).
@@ -394,7 +415,9 @@ class ScpSolver:
                 if basis is not None:
                     hs.setBasis(basis)
                 self._loaded_cols[id(hs)] = col_keep
+            c_run = time.process_time()
             hs.run()
+            self._run_cpu += time.process_time() - c_run
             st = hs.getModelStatus()
             info = hs.getInfo()
             its += int(info.simplex_iteration_count)
@@ -409,20 +432,24 @@ class ScpSolver:
                 ok = st == highspy.HighsModelStatus.kOptimal
             if not ok:
                 return LpSolution(False, str(st), np.inf, np.zeros(0), its, time.perf_counter() - t0, x), row_keep, col_keep
-            sol = hs.getSolution()
+            generation = self._generation.setdefault(id(hs), [0])
+            generation[0] += 1
+            duals = hs.getSolution() if keep_duals else None
             col = np.zeros(lay.n_cols)
-            col[col_keep] = sol.col_value
+            col[col_keep] = np.fromiter(hs.allVariableValues(), dtype=float, count=int(col_keep.sum()))
             if row_keep.all():
-                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x, _solution=sol)
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x,
+                                 _highs=(hs, generation), _generation=generation[0], _lp=lp, _layout=lay,
+                                 _copied=duals)
                 break
             act = lay.activity(lp, col)
             with np.errstate(invalid="ignore"):
                 violated = ~row_keep & ((act < lp.row_lower - 1e-9) | (act > lp.row_upper + 1e-9))
             if not violated.any():
-                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x, _solution=sol,
-                                 _row_keep=row_keep, _col_keep=col_keep, _row_value=act, _lp=lp, _layout=lay)
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x,
+                                 _highs=(hs, generation), _generation=generation[0], _copied=duals, _row_keep=row_keep, _col_keep=col_keep, _row_value=act, _lp=lp, _layout=lay)
                 break
-            basis = self._full_status(hs.getBasis(), row_keep, col_keep)
+            basis = self._full_status(hs, lp, row_keep, col_keep, col, act)
             row_keep = row_keep | violated | self._near_rows(lp, act)
             bounds_only = False
         res.seconds = time.perf_counter() - t0
@@ -469,8 +496,9 @@ class ScpSolver:
         history = [it.merit]
         n_lp = n_simplex = n_skipped = 0
         highs_s = 0.0
+        self._run_cpu = 0.0
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
-        last_basis: tuple[object, np.ndarray, np.ndarray] | None = None   # HiGHS basis of the last LP, its rows and columns
+        last_basis: tuple[object, tuple] | None = None   # HiGHS basis of the last LP, and (Highs, LP, rows, columns, result)
         carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
@@ -511,23 +539,26 @@ class ScpSolver:
                 col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
                 act = self.layout.activity(lp, col_pt)          # slacks 0: a row's distance from its bounds
                 keep = self._near_rows(lp, act)
-                start, start_keep, start_cols = None, None, None
+                start, start_from = None, None
                 if kind in bases:
-                    start, start_keep, start_cols = hs.getBasis(), loaded[2], loaded[3]
+                    start, start_from = hs.getBasis(), (hs, loaded[1], loaded[2], loaded[3], loaded[4])
                 elif kind in carried and kind in o.carry_bases:
                     start = carried.pop(kind)
                 elif last_basis is not None:
-                    start, start_keep, start_cols = last_basis
+                    start, start_from = last_basis
                 elif o.warm_basis:
                     col, act_pt = primal_point(self.layout, at, x, lp, sd.delta_free_k)
                     start = (_status(col, lp.col_lower, lp.col_upper), _status(act_pt, lp.row_lower, lp.row_upper))
-                if start_keep is not None:
-                    grown = keep | start_keep
-                    if not np.array_equal(grown, start_keep):     # the start basis's LP had other rows
-                        start = self._full_status(start, start_keep, start_cols)
+                if start_from is not None:
+                    from_hs, from_lp, from_keep, from_cols, from_res = start_from
+                    grown = keep | from_keep
+                    if not np.array_equal(grown, from_keep):      # the start basis's LP had other rows
+                        start = self._full_status(from_hs, from_lp, from_keep, from_cols, from_res.col,
+                                                  from_res.row_value)
                     keep = grown
-            res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only)
-            self._loaded[kind] = (at.serial, lp, keep, cols)
+            res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only,
+                                             keep_duals=kind == "polish" and o.certificate)
+            self._loaded[kind] = (at.serial, lp, keep, cols, res)
             if self.trace is not None:
                 self.trace.append((n_lp, kind + ("-bounds" if bounds_only else ""), res.simplex_iterations,
                                    time.process_time() - c0, res.status))
@@ -536,7 +567,7 @@ class ScpSolver:
             highs_s += res.seconds
             if res.ok:
                 bases[kind] = True
-                last_basis = (hs.getBasis(), keep, cols)
+                last_basis = (hs.getBasis(), (hs, lp, keep, cols, res))
                 if kind in o.carry_bases:
                     last_lp[kind] = (res, lp)
             return res
@@ -630,11 +661,21 @@ class ScpSolver:
                 it, _ = polish(it, it.merit)
                 history.append(it.merit)
         plan = Plan(it.v, it.u, it.s, recirc=it.ev.recirc, fan_effect_pmv=it.ev.fan_effect_pmv)
-        points = {kind: (_status(res.col, lp.col_lower, lp.col_upper), _status(res.row_value, lp.row_lower, lp.row_upper))
-                  for kind, (res, lp) in last_lp.items()}
+        if o.carry_true_basis:
+            # the HiGHS basis of the last LP of each carried kind (still loaded in its instance)
+            points = {}
+            for kind, (res, lp) in last_lp.items():
+                loaded = self._loaded[kind]
+                if loaded[4] is res:       # the instance of that kind still holds this LP
+                    points[kind] = self._full_status(self.highs_by_kind[kind], lp, loaded[2], loaded[3], res.col,
+                                                     res.row_value)
+        else:
+            points = {kind: (_status(res.col, lp.col_lower, lp.col_upper), _status(res.row_value, lp.row_lower, lp.row_upper))
+                      for kind, (res, lp) in last_lp.items()}
         return ScpResult(plan=plan, evaluation=it.ev, status=status, iterations=max(k_it, 0), lp_solves=n_lp,
                          simplex_iterations=n_simplex, wall_s=time.perf_counter() - t_start,
                          cpu_s=time.process_time() - c_start, highs_s=highs_s, lps_skipped=n_skipped, history=history,
+                         highs_run_cpu_s=self._run_cpu,
                          lp_points=points)
 
     def _read(self, res: LpSolution) -> dict[str, np.ndarray]:
@@ -761,6 +802,16 @@ def _trust_bounds_binding(pb: MpcProblem, x: LpNumbers, sol: dict[str, np.ndarra
                 or np.any(du & (x.u_hi < u_phys_hi - tol) & (u >= x.u_hi - tol))
                 or np.any(dm & (x.m_lo > -60.0 + tol) & (m <= x.m_lo + tol))
                 or np.any(dm & (x.m_hi < 60.0 - tol) & (m >= x.m_hi - tol)))
+
+
+def _nonbasic_status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """HiGHS status codes of nonbasic variables at ``value``: 2 at (nearer to) a finite upper bound,
+    0 at the lower one, 3 (zero) for a free variable."""
+    with np.errstate(invalid="ignore"):
+        upper_nearer = np.isfinite(upper) & (~np.isfinite(lower) | (np.abs(value - upper) < np.abs(value - lower)))
+    out = np.where(upper_nearer, 2, 0)
+    out[~np.isfinite(lower) & ~np.isfinite(upper)] = 3
+    return out.astype(np.int64)
 
 
 def _status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-7) -> np.ndarray:
