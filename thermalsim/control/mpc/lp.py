@@ -148,6 +148,7 @@ class LpLayout:
     entry_col: np.ndarray | None = None       # column of every matrix entry (column-wise order)
     droppable_rows: np.ndarray | None = None  # comfort and room-limit rows (bool, n_rows): rows by need
     slack_cols: np.ndarray | None = None      # slack columns of those rows (bool, n_cols)
+    _restrict_memo: tuple | None = None       # the last restriction's pattern (rows by need repeat)
 
     @classmethod
     def for_problem(cls, pb: MpcProblem, *, fan_tangent_rows: bool = False) -> "LpLayout":
@@ -460,17 +461,24 @@ class LpLayout:
         A dropped slack column is 0 in the full LP's solution whenever the dropped rows hold there
         (its cost is >= 0 and it enters no kept row), so the smaller LP's optimum is the full LP's
         whenever its solution satisfies the dropped rows (``scp.ScpSolver`` checks that)."""
-        entry_col = self._entry_col(lp)
-        entry_kept = row_keep[lp.a_index]
-        col_keep = ~self.slack_cols | (np.bincount(entry_col, weights=entry_kept, minlength=self.n_cols) > 0)
-        entry_kept &= col_keep[entry_col]
-        row_pos = np.cumsum(row_keep) - 1
-        counts = np.bincount(entry_col[entry_kept], minlength=self.n_cols)[col_keep]
+        key = (id(lp.a_start), lp.a_index.size, row_keep.tobytes())
+        if self._restrict_memo is not None and self._restrict_memo[0] == key:
+            col_keep, entry_kept, a_start, a_index = self._restrict_memo[1]      # same rows, same pattern
+        else:
+            entry_col = self._entry_col(lp)
+            entry_kept = row_keep[lp.a_index]
+            col_keep = ~self.slack_cols | (np.bincount(entry_col, weights=entry_kept, minlength=self.n_cols) > 0)
+            entry_kept &= col_keep[entry_col]
+            row_pos = np.cumsum(row_keep) - 1
+            counts = np.bincount(entry_col[entry_kept], minlength=self.n_cols)[col_keep]
+            a_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+            a_index = row_pos[lp.a_index[entry_kept]].astype(np.int32)
+            if lp.a_start is self.a_start:
+                self._restrict_memo = (key, (col_keep, entry_kept, a_start, a_index))
         sub = HighsLpArrays(offset=lp.offset, col_cost=lp.col_cost[col_keep], col_lower=lp.col_lower[col_keep],
                             col_upper=lp.col_upper[col_keep], row_lower=lp.row_lower[row_keep],
-                            row_upper=lp.row_upper[row_keep],
-                            a_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int32),
-                            a_index=row_pos[lp.a_index[entry_kept]].astype(np.int32), a_value=lp.a_value[entry_kept])
+                            row_upper=lp.row_upper[row_keep], a_start=a_start, a_index=a_index,
+                            a_value=lp.a_value[entry_kept])
         return col_keep, sub
 
     def v_column_entries(self, x: LpNumbers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -220,6 +220,8 @@ class ScpSolver:
         self.trace: list | None = None
         self._numbers_memo: tuple[int, float | None, LpNumbers] | None = None
         self._run_cpu = 0.0
+        self._comfort_of: StaticData | None = None       # the decision whose comfort-row numbers are in _comfort
+        self._comfort: tuple = ()
 
     def _new_highs(self) -> highspy.Highs:
         hs = highspy.Highs()
@@ -328,10 +330,14 @@ class ScpSolver:
         v_tan = np.empty((h, len(FAN_TANGENTS_M3_S) + 1))
         v_tan[:, :-1] = FAN_TANGENTS_M3_S
         v_tan[:, -1] = v_tot
-        limit_lo = pb.room_temp_min_c + np.maximum(0.0, -delta0[:, 1:])
-        limit_hi = pb.room_temp_max_c - np.maximum(0.0, delta0[:, 1:])
-        comfort = comfort_rows(lay, sd, limit_lo, limit_hi, penalty_comfort=pb.penalty_comfort_kwh_per_k,
-                               penalty_limits=pb.penalty_limits_kwh_per_k)
+        if self._comfort_of is not sd:      # the comfort and limit rows' numbers depend on the decision only
+            limit_lo = pb.room_temp_min_c + np.maximum(0.0, -delta0[:, 1:])
+            limit_hi = pb.room_temp_max_c - np.maximum(0.0, delta0[:, 1:])
+            self._comfort = (limit_lo, limit_hi, comfort_rows(lay, sd, limit_lo, limit_hi,
+                                                              penalty_comfort=pb.penalty_comfort_kwh_per_k,
+                                                              penalty_limits=pb.penalty_limits_kwh_per_k))
+            self._comfort_of = sd
+        limit_lo, limit_hi, comfort = self._comfort
         return LpNumbers(
             phi=mp.phi, psi=mp.psi, g_u=mp.g_u, g_s=mp.g_s, g_v=g_v, rhs_dyn=rhs, b_n=mp.b_n, l_s=mp.l_s,
             t0_c=np.asarray(pb.t0_c, float), v_lo=v_lo, v_hi=v_hi, u_lo=u_lo, u_hi=u_hi, m_lo=m_lo, m_hi=m_hi,
