@@ -222,6 +222,7 @@ class ScpSolver:
         self._run_cpu = 0.0
         self._comfort_of: StaticData | None = None       # the decision whose comfort-row numbers are in _comfort
         self._comfort: tuple = ()
+        self.slack_basis_retries = 0      # LPs re-solved from the slack basis after numerical trouble (diagnostics)
 
     def _new_highs(self) -> highspy.Highs:
         hs = highspy.Highs()
@@ -430,8 +431,11 @@ class ScpSolver:
             ok = st == highspy.HighsModelStatus.kOptimal
             if not ok:
                 # numerical trouble from the start basis: solve once more from the slack basis
+                self.slack_basis_retries += 1
                 hs.clearSolver()
+                c_run = time.process_time()
                 hs.run()
+                self._run_cpu += time.process_time() - c_run
                 st = hs.getModelStatus()
                 info = hs.getInfo()
                 its += int(info.simplex_iteration_count)
