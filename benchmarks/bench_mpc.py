@@ -1,8 +1,9 @@
-"""Time per MPC decision: the LP solver (default) against the previous solver and do-mpc, on the
-same instances; room scaling.
+"""Time per MPC decision: the LP solver (default) against the previous solver, the LP solver of an
+earlier commit (the first round of issue 8 by default) and do-mpc, on the same instances; room scaling.
 
 Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-previous]
-                                       [--max-instances N] [--rooms 5 20 50] [--scaling-instances 10]
+                                       [--compare-commit REV | --no-compare] [--max-instances N]
+                                       [--rooms 5 20 50] [--scaling-instances 10]
 
 * Instances: each DIR holds recorded decisions (problem + the warm start the controller used,
   the previous plan shifted, in meta["warm_plan"]); default: the 40 recorded instances of
@@ -18,13 +19,21 @@ Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-
   updates), same instance, same warm start.
 * do-mpc: ``mpc_harness.dompc.DoMpcReference`` (CasADi + IPOPT, the same problem; nominal comfort
   only). All plans are scored by the same evaluator (problem.evaluate on the true model).
+* Earlier commit (``--compare-commit``, default the first round of issue 8, de96623): its source
+  tree is extracted with ``git archive`` into a temporary folder and the same instances are solved
+  there by ``mpc_harness/solve_instances.py`` in a subprocess with that tree first on PYTHONPATH
+  (same machine, same run, its own process), column "r1".
 * Scaling: the first --scaling-instances instances tiled to 5, 20, 50 rooms (zones of 5
   equal-split rooms), each solved from its own tiled warm start.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -33,7 +42,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from mpc_harness import INSTANCE_DIR, load_instance, tiled  # noqa: E402
+from mpc_harness import INSTANCE_DIR, REPO, load_instance, tiled  # noqa: E402
 
 from thermalsim.control.mpc.scp import ScpSolver  # noqa: E402
 from thermalsim.control.mpc.scp_legacy import ScpMpcSolver  # noqa: E402
@@ -68,17 +77,41 @@ class SolverPool:
         return s
 
 
+FIRST_ROUND_COMMIT = "de96623"
+WORKER = Path(__file__).resolve().parent / "mpc_harness" / "solve_instances.py"
+
+
+class EarlierCommit:
+    """The source tree of an earlier commit, extracted once (``git archive``), and its solver run on
+    instance files in a subprocess (``mpc_harness/solve_instances.py``)."""
+
+    def __init__(self, rev: str):
+        self.rev = rev
+        self._tmp = tempfile.TemporaryDirectory(prefix="thermalsim-compare-")
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", rev], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", self._tmp.name], input=archive, check=True)
+
+    def solve(self, files: list[Path], rooms: int = 0) -> dict[str, dict]:
+        env = dict(os.environ, PYTHONPATH=self._tmp.name)
+        cmd = [sys.executable, str(WORKER), *map(str, files)] + (["--rooms", str(rooms)] if rooms else [])
+        out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+        rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
+        return {r["file"]: r for r in rows}
+
+
 def stats(x: list[float]) -> str:
     a = np.asarray(x) * 1e3
     return f"median {np.median(a):8.1f} ms  p95 {np.percentile(a, 95):8.1f} ms"
 
 
-def run_set(files: list[Path], previous: bool, dompc: bool) -> None:
+def run_set(files: list[Path], previous: bool, dompc: bool, earlier: EarlierCommit | None) -> None:
+    r1 = earlier.solve(files) if earlier is not None else {}
     new_pool = SolverPool(ScpSolver)
     old_pool = SolverPool(ScpMpcSolver)
     dm_pool = SolverPool(lambda pb: __import__("mpc_harness.dompc", fromlist=["DoMpcReference"]).DoMpcReference(pb))
     rows = []
     print(f"{'instance':40s} {'new CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J new':>9s}"
+          + (f" {'r1 CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J r1':>9s}" if earlier else "")
           + (f" {'old CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J old':>9s}" if previous else "")
           + (f" {'do-mpc':>8s} {'J do-mpc':>9s}" if dompc else ""))
     for f in files:
@@ -89,6 +122,10 @@ def run_set(files: list[Path], previous: bool, dompc: bool) -> None:
         row = dict(name=pb.name, cpu=t.cpu, wall=t.wall, lps=r.lp_solves, simplex=r.simplex_iterations,
                    J=r.evaluation.objective, status=r.status)
         line = f"{pb.name[:40]:40s} {t.cpu * 1e3:8.1f} {t.wall * 1e3:7.1f} {r.lp_solves:3d} {r.simplex_iterations:5d} {row['J']:9.3f}"
+        e = r1.get(str(f))
+        if e is not None:
+            row.update(r1_cpu=e["cpu"], r1_wall=e["wall"], r1_lps=e["lps"], r1_simplex=e["simplex"], r1_J=e["J"])
+            line += f" {e['cpu'] * 1e3:8.1f} {e['wall'] * 1e3:7.1f} {e['lps']:3d} {e['simplex']:5d} {e['J']:9.3f}"
         if previous:
             so = old_pool.get(pb)
             if not getattr(so, "_static_done", False):
@@ -114,6 +151,15 @@ def run_set(files: list[Path], previous: bool, dompc: bool) -> None:
           + (f", previous {old_pool.build_s:.2f} s" if previous else "") + (f", do-mpc {dm_pool.build_s:.1f} s" if dompc else ""))
     print(f"  new (LP solver):     CPU {stats([r['cpu'] for r in rows])} | wall {stats([r['wall'] for r in rows])}"
           f" | LPs {np.mean([r['lps'] for r in rows]):5.2f}/decision, simplex it {np.mean([r['simplex'] for r in rows]):6.0f}/decision")
+    e_rows = [r for r in rows if "r1_cpu" in r]
+    if e_rows:
+        print(f"  first round ({earlier.rev}): CPU {stats([r['r1_cpu'] for r in e_rows])} | wall "
+              f"{stats([r['r1_wall'] for r in e_rows])} | LPs {np.mean([r['r1_lps'] for r in e_rows]):5.2f}/decision, "
+              f"simplex it {np.mean([r['r1_simplex'] for r in e_rows]):6.0f}/decision")
+        ratio = np.median([r["r1_cpu"] for r in e_rows]) / np.median([r["cpu"] for r in e_rows])
+        dj = np.array([(r["J"] - r["r1_J"]) / max(abs(r["r1_J"]), 1e-3) for r in e_rows])
+        print(f"  first round / new: median CPU {ratio:.2f}x; objective new vs first round: median {100 * np.median(dj):+.3f} %, "
+              f"worst {100 * dj.max():+.2f} %, best {100 * dj.min():+.2f} %")
     if previous:
         print(f"  previous (legacy):   CPU {stats([r['old_cpu'] for r in rows])} | wall {stats([r['old_wall'] for r in rows])}"
               f" | LPs {np.mean([r['old_lps'] for r in rows]):5.2f}/decision, simplex it {np.mean([r['old_simplex'] for r in rows]):6.0f}/decision")
@@ -130,7 +176,7 @@ def run_set(files: list[Path], previous: bool, dompc: bool) -> None:
               f"{int(np.sum(dj < -0.01))}, worse by > 1 % on {int(np.sum(dj > 0.01))}")
 
 
-def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int) -> None:
+def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int, earlier: EarlierCommit | None) -> None:
     warm_files = [f for f in files if load_instance(f)[1] is not None]
     files = warm_files[::max(1, len(warm_files) // max(count, 1))][:count]
     print(f"\nscaling ({len(files)} instances tiled; zones of 5 equal-split rooms; warm from each instance's tiled "
@@ -162,6 +208,11 @@ def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int)
             hits = sum(st in ("wallclock-guard", "time-budget") for st in statuses)
             print(f"  {n:3d} rooms {label:9s}: build {pool.build_s:6.2f} s | CPU {stats(cpu)} | wall {stats(wall)} | "
                   f"wall-clock guard hits {hits}/{len(probs)}", flush=True)
+        if earlier is not None:
+            e = list(earlier.solve(files, rooms=n).values())
+            hits = sum(r["status"] in ("wallclock-guard", "time-budget") for r in e)
+            print(f"  {n:3d} rooms {'r1 ' + earlier.rev:9s}: CPU {stats([r['cpu'] for r in e])} | wall "
+                  f"{stats([r['wall'] for r in e])} | wall-clock guard hits {hits}/{len(e)}", flush=True)
 
 
 def main() -> None:
@@ -171,11 +222,14 @@ def main() -> None:
     ap.add_argument("--instances", nargs="*", default=[str(INSTANCE_DIR)])
     ap.add_argument("--no-dompc", action="store_true")
     ap.add_argument("--no-previous", action="store_true")
+    ap.add_argument("--compare-commit", default=FIRST_ROUND_COMMIT,
+                    help=f"also solve every instance with this commit's solver (default {FIRST_ROUND_COMMIT}: the first round)")
+    ap.add_argument("--no-compare", action="store_true", help="no earlier commit")
     ap.add_argument("--max-instances", type=int, default=0, help="0 = all")
     ap.add_argument("--rooms", type=int, nargs="*", default=[5, 20, 50])
     ap.add_argument("--scaling-instances", type=int, default=10)
     args = ap.parse_args()
-    import os
+    earlier = None if args.no_compare else EarlierCommit(args.compare_commit)
     print(f"machine load at start: {os.getloadavg()[0]:.1f} (2 cores; may be shared: CPU time is the primary figure)")
     files: list[Path] = []
     for d in args.instances:
@@ -183,10 +237,10 @@ def main() -> None:
         if args.max_instances:
             group = group[::max(1, len(group) // args.max_instances)][:args.max_instances]
         print(f"\n== {d}: {len(group)} instances")
-        run_set(group, previous=not args.no_previous, dompc=not args.no_dompc)
+        run_set(group, previous=not args.no_previous, dompc=not args.no_dompc, earlier=earlier)
         files += group
     if args.rooms:
-        run_scaling(files, args.rooms, previous=not args.no_previous, count=args.scaling_instances)
+        run_scaling(files, args.rooms, previous=not args.no_previous, count=args.scaling_instances, earlier=earlier)
 
 
 if __name__ == "__main__":

@@ -509,7 +509,7 @@ class ScpSolver:
         self._run_cpu = 0.0
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
         last_basis: tuple[object, tuple] | None = None   # HiGHS basis of the last LP, and (Highs, LP, rows, columns, result)
-        carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
+        carried = {k: self.layout.shift_basis(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
         radius = o.radius_init

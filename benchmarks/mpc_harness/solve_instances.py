@@ -1,0 +1,64 @@
+"""Solve recorded MPC instances with whatever ``thermalsim`` is importable and print one JSON line
+per decision: the worker behind ``bench_mpc.py --compare-commit`` (the same instances solved by an
+earlier commit's solver, in its own process, with that commit's source tree first on PYTHONPATH).
+
+    PYTHONPATH=<tree of a commit> python benchmarks/mpc_harness/solve_instances.py FILE ... [--rooms N]
+
+Each decision: ``ScpSolver(problem).solve(problem, warm)`` on a solver already built for the
+structure (one per structure, as a run has), CPU (process time) and wall time around ``solve``.
+With ``--rooms N`` every instance is first tiled to N rooms (zones of 5 equal-split rooms, its warm
+start tiled too), as bench_mpc.py's scaling runs do; instances without a warm start are skipped then.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mpc_harness import load_instance, tiled  # noqa: E402
+
+from thermalsim.control.mpc.scp import ScpSolver  # noqa: E402
+
+
+def tiled_pair(pb, warm, n: int):
+    """The instance tiled to ``n`` rooms and its warm start tiled alike."""
+    reps = -(-n // pb.n_rooms)
+    q = tiled(pb, n)
+    idx = [i % pb.n_rooms for i in range(n)]
+    wq = type(warm)(np.tile(warm.flow_m3_s, (reps, 1))[:len(q.channel_rooms)], warm.supply_temp_c,
+                    np.asarray(warm.heater_duty)[idx])
+    return q, wq
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("files", nargs="+")
+    ap.add_argument("--rooms", type=int, default=0, help="tile every instance to this many rooms (0: as recorded)")
+    args = ap.parse_args()
+    solvers: list[ScpSolver] = []
+    for f in args.files:
+        pb, warm = load_instance(Path(f))
+        if args.rooms:
+            if warm is None:
+                continue
+            pb, warm = tiled_pair(pb, warm, args.rooms)
+        solver = next((s for s in solvers if s.matches(pb)), None)
+        if solver is None:
+            solver = ScpSolver(pb)
+            solvers.append(solver)
+        c0, w0 = time.process_time(), time.perf_counter()
+        res = solver.solve(pb, warm)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        print(json.dumps(dict(name=pb.name, file=str(f), cpu=cpu, wall=wall, lps=res.lp_solves,
+                              simplex=res.simplex_iterations, J=res.evaluation.objective, status=res.status)),
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
