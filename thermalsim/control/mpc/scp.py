@@ -71,10 +71,11 @@ class ScpOptions:
     assembly: str = "numpy"            # "numpy" (lp.py) | "pyomo" (pyomo_model.py, the declared model)
     warm_basis: bool = True            # first LP from the basis of the warm start's primal point
     fan_tangent_rows: bool = False     # fan power as rows of tangents (previous model) instead of its linearisation
-    # LP kinds whose first LP starts from the previous decision's basis of that kind, shifted: the fixed-flow
-    # LP only (the last trust-region LP of a decision has a small radius, its basis fits the next first
-    # one badly: 2x the simplex iterations for SA in winter, measured on a closed-loop day)
-    carry_bases: tuple[str, ...] = ("polish",)
+    # LP kinds whose first LP starts from the previous decision's basis of that kind, shifted (HiGHS's own
+    # basis, the fixed initial state nonbasic: LpLayout.shift_basis). Both kinds: on closed-loop days the
+    # trust-region LP's carried basis cut NS simplex iterations 184 -> 34 per decision (with a basis read
+    # off the values, and the initial state left basic, it had doubled SA's instead)
+    carry_bases: tuple[str, ...] = ("polish", "tr")
     # simplex variant of the fixed-flow LP: "auto" = primal when the SPOT heater is in the LP (SA in
     # winter: the shifted basis there is closer to primal than to dual feasibility; 1,646 -> 835
     # simplex iterations per decision on a closed-loop day), dual otherwise; "dual" | "primal"
