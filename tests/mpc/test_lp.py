@@ -121,3 +121,26 @@ def test_rows_by_need_give_the_full_lp_optimum(name: str, margin: float) -> None
         assert np.all(res.row_dual[~keep_end] == 0.0)
     if margin < 0.1:
         assert regrown > 0                                 # the re-add path ran
+
+
+def test_carried_basis_keeps_the_fixed_initial_state_nonbasic() -> None:
+    """Shifted one step, a basis gives grid point 0 the old grid point 1's status (basic); the initial
+    state is fixed, so its column is nonbasic in the carried basis (one basic variable per room and
+    state block more would leave HiGHS a nearly singular start)."""
+    pb, _ = load_instance("winter-sa-0900-morning")
+    pb.occupant_heat_comfort = "robust"
+    lay = LpLayout.for_problem(pb)
+    assert lay.heater
+    col = np.zeros(lay.n_cols, dtype=np.int64)
+    row = np.zeros(lay.n_rows, dtype=np.int64)
+    for name in ("T", "H"):
+        col[lay.cols[name][:, 1:]] = 1                 # the states after the fixed first grid point basic
+    c, r = lay.shift_basis(col, row)
+    for name in ("T", "H"):
+        assert np.all(c[lay.cols[name][:, 0]] == 0) and np.all(c[lay.cols[name][:, 1:]] == 1)
+    assert np.count_nonzero(c == 1) == np.count_nonzero(col == 1)   # as many basic states as before
+    # everything else is the plain shift
+    plain, _ = lay.shift_point(col, row)
+    other = np.ones(lay.n_cols, dtype=bool)
+    other[lay.cols["T"][:, 0]] = other[lay.cols["H"][:, 0]] = False
+    assert np.array_equal(c[other], plain[other])

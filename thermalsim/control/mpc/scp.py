@@ -67,7 +67,9 @@ class ScpOptions:
     polish_first: bool = True          # exact fixed-flow LP at the start point
     soc_below_ratio: float = 0.75      # second-order correction when the ratio is below this
     soc: bool = True
-    certificate: bool = True           # skip LPs whose answer the reduced costs already give
+    # skip a trust-region LP whose predicted decrease the fixed-flow LP's reduced costs already bound below the
+    # tolerance; off: on closed-loop days it saved 0.03 LPs per decision and cost 2-3 % of the MPC's CPU
+    certificate: bool = False
     assembly: str = "numpy"            # "numpy" (lp.py) | "pyomo" (pyomo_model.py, the declared model)
     warm_basis: bool = True            # first LP from the basis of the warm start's primal point
     fan_tangent_rows: bool = False     # fan power as rows of tangents (previous model) instead of its linearisation
