@@ -16,9 +16,11 @@ Columns:
   diagnostics topic diag/controller), so CPU - MPC CPU is the runtime's share;
 * per decision: median and p95 of the MPC's CPU ms, LPs and simplex iterations per decision
   (from the command notes);
-* "prev": the previous solver on the same day (benchmarks/data/mpc_days_baseline.json, measured
-  on commit 209d174 before this solver existed, with the same harness; machine shared, so its CPU
-  figures carry the same load noise). Energy difference in %, discomfort difference in points.
+* "prev": the previous solver (``--solver legacy``) on the same day with today's inputs
+  (benchmarks/data/mpc_days_baseline.json "rows", measured at de96623 with this harness; the
+  figures of commit 209d174, before the bundled occupancy got its 20-min hold, are kept there as
+  "rows_209d174"; machine shared, so its CPU figures carry load noise). Energy difference in %,
+  discomfort difference in points.
 
 The machine may be shared: CPU time is the primary figure, wall time is beside it.
 """
