@@ -44,7 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from mpc_harness import INSTANCE_DIR, REPO, load_instance, tiled  # noqa: E402
 
-from thermalsim.control.mpc.scp import ScpSolver  # noqa: E402
+from thermalsim.control.mpc.scp import ScpOptions, ScpSolver  # noqa: E402
 from thermalsim.control.mpc.scp_legacy import ScpMpcSolver  # noqa: E402
 
 
@@ -78,6 +78,11 @@ class SolverPool:
 
 
 FIRST_ROUND_COMMIT = "de96623"
+NEW_OPTIONS = ScpOptions()
+
+
+def new_solver(pb) -> ScpSolver:
+    return ScpSolver(pb, NEW_OPTIONS)
 WORKER = Path(__file__).resolve().parent / "mpc_harness" / "solve_instances.py"
 
 
@@ -106,7 +111,7 @@ def stats(x: list[float]) -> str:
 
 def run_set(files: list[Path], previous: bool, dompc: bool, earlier: EarlierCommit | None) -> None:
     r1 = earlier.solve(files) if earlier is not None else {}
-    new_pool = SolverPool(ScpSolver)
+    new_pool = SolverPool(new_solver)
     old_pool = SolverPool(ScpMpcSolver)
     dm_pool = SolverPool(lambda pb: __import__("mpc_harness.dompc", fromlist=["DoMpcReference"]).DoMpcReference(pb))
     rows = []
@@ -193,7 +198,7 @@ def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int,
             wq = type(warm)(np.tile(warm.flow_m3_s, (reps, 1))[:len(q.channel_rooms)], warm.supply_temp_c,
                             np.asarray(warm.heater_duty)[idx])
             probs.append((q, wq))
-        for label, make in (("new", ScpSolver), ("previous", ScpMpcSolver)) if previous and n <= 20 else (("new", ScpSolver),):
+        for label, make in (("new", new_solver), ("previous", ScpMpcSolver)) if previous and n <= 20 else (("new", new_solver),):
             pool = SolverPool(make)
             for q, _ in probs:
                 pool.get(q)
@@ -225,11 +230,17 @@ def main() -> None:
     ap.add_argument("--compare-commit", default=FIRST_ROUND_COMMIT,
                     help=f"also solve every instance with this commit's solver (default {FIRST_ROUND_COMMIT}: the first round)")
     ap.add_argument("--no-compare", action="store_true", help="no earlier commit")
+    ap.add_argument("--row-margin", type=float, default=None,
+                    help="the new solver with rows by need at this margin [K] (ScpOptions.lp_row_margin_k)")
     ap.add_argument("--max-instances", type=int, default=0, help="0 = all")
     ap.add_argument("--rooms", type=int, nargs="*", default=[5, 20, 50])
     ap.add_argument("--scaling-instances", type=int, default=10)
     args = ap.parse_args()
     earlier = None if args.no_compare else EarlierCommit(args.compare_commit)
+    if args.row_margin is not None:
+        global NEW_OPTIONS
+        NEW_OPTIONS = ScpOptions(lp_row_margin_k=args.row_margin)
+        print(f"new solver: rows by need, margin {args.row_margin} K")
     print(f"machine load at start: {os.getloadavg()[0]:.1f} (2 cores; may be shared: CPU time is the primary figure)")
     files: list[Path] = []
     for d in args.instances:

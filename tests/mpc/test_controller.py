@@ -95,7 +95,8 @@ def test_published_command_is_projected_onto_the_schema_bounds(make_scenario) ->
 
 
 @pytest.mark.parametrize("line,field", [('scp_solver = "fast"', "scp_solver"), ("scp_max_lps = 0", "scp_max_lps"),
-                                        ('time_budget_s = "soon"', "time_budget_s")])
+                                        ('time_budget_s = "soon"', "time_budget_s"),
+                                        ("lp_row_margin_k = -1.0", "lp_row_margin_k")])
 def test_a_bad_mpc_option_value_names_the_file_and_field(make_scenario, line: str, field: str) -> None:
     from thermalsim.building import ConfigError
     path = make_scenario("badopt", controller="mpc-ns", spot=False)
@@ -108,3 +109,19 @@ def test_the_previous_solver_stays_selectable(make_scenario, tmp_path) -> None:
     out = run_inprocess(_with_options(path, 'scp_solver = "legacy"'), tmp_path / "run.mcap", progress=False)
     cmds = _messages(out, "/control/ahu")
     assert len(cmds) == 6 and all(c["status"] == "ok" and c["note"].startswith("legacy scp") for c in cmds)
+
+
+def test_rows_by_need_is_an_option_of_a_run(make_scenario, tmp_path) -> None:
+    """lp_row_margin_k reaches the solver, and a run with it gives valid commands (the LP optimum is
+    the full LP's; docs/mpc.md §3)."""
+    path = make_scenario("mpc-rows", season="summer", hours=1.0, controller="mpc-sa", spot=True)
+    sc = _with_options(path, "lp_row_margin_k = 3.0")
+    out = run_inprocess(sc, tmp_path / "run.mcap", progress=False)
+    cmds = _messages(out, "/control/ahu")
+    assert len(cmds) == 6 and all(c["status"] == "ok" and NOTE.match(c["note"]) for c in cmds)
+    from types import SimpleNamespace
+
+    from thermalsim.control.mpc.controller import MpcController
+    ctrl = MpcController(SimpleNamespace(options={"lp_row_margin_k": 3.0}), spot_aware=True)   # reads only the options
+    assert ctrl._scp_options.lp_row_margin_k == 3.0
+    assert MpcController(SimpleNamespace(options={}), spot_aware=True)._scp_options.lp_row_margin_k == 0.0

@@ -219,6 +219,7 @@ class MpcController:
             self._scp_options = ScpOptions(time_budget_s=budget, max_iter=max_iter, polish_first=polish_first,
                                            max_lps=int(opts.get("scp_max_lps", 100)),
                                            lp_iteration_limit=int(opts.get("lp_iteration_limit", 20000)),
+                                           lp_row_margin_k=float(opts.get("lp_row_margin_k", 0.0)),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:
             from thermalsim.control.mpc.scp_legacy import ScpOptions as LegacyOptions

@@ -24,6 +24,8 @@ MPC_OPTIONS: dict[str, str] = {
     "scp_max_iter": "SCP iteration limit per decision [40]",
     "scp_max_lps": "solver 'lp': LP limit per decision, all kinds [100]",
     "lp_iteration_limit": "solver 'lp': simplex iteration limit per LP [20000]",
+    "lp_row_margin_k": "solver 'lp': rows by need, comfort/limit rows farther than this from their bounds at the "
+                       "linearisation point left out of the LP and checked after it (same optimum value) [0 K: off]",
     "scp_polish_first": "exact fixed-flow LP at the start point first [true]",
 }
 
@@ -37,6 +39,7 @@ MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {
     "horizon_steps": (int, 1), "scp_max_iter": (int, 0), "scp_max_lps": (int, 1), "lp_iteration_limit": (int, 1),
     "time_budget_s": (float, 0.0), "comfort_margin_k": (float, 0.0), "limit_margin_k": (float, 0.0),
     "penalty_comfort_kwh_per_k": (float, 0.0), "penalty_limits_kwh_per_k": (float, 0.0),
+    "lp_row_margin_k": (float, 0.0),
 }
 
 

@@ -84,8 +84,10 @@ class ScpOptions:
     polish_simplex: str = "auto"
     # rows by need: comfort and room-limit rows farther than this from both bounds at the LP's
     # linearisation point are left out; the solution is checked against them and any it violates are
-    # added and the LP solved again, so the optimum is the full LP's [K]; <= 0 hands HiGHS every row
-    lp_row_margin_k: float = 3.0
+    # added and the LP solved again, so the optimum VALUE is the full LP's [K]; <= 0 hands HiGHS every
+    # row. Off by default: where the LP optimum is not unique HiGHS returns another optimal vertex and
+    # the closed loop follows another path (docs/mpc.md §3); 3 K cuts 20/50-room decisions by a quarter
+    lp_row_margin_k: float = 0.0
     carry_true_basis: bool = True          # carry HiGHS's basis (else one read off the solution's values)
 
 
