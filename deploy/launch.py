@@ -1,8 +1,9 @@
 """Launch a run: every service a separate OS process on loopback Zenoh, or all in one process.
 
-Multi-process: the coordinator starts first (it is the Zenoh router, listening on a free
-loopback port); then every service is spawned with ``python -m thermalsim.services.<name>``
-(fresh interpreters: never a fork after ``zenoh.open``). Each service logs to
+Multi-process: the scenario's services table is expanded and its connection graph checked
+(thermalsim.runtime.plan) before anything starts; the coordinator starts first (it is the
+Zenoh router, listening on a free loopback port); then every row of the table is spawned with
+``python -m <module> --service <name>`` (fresh interpreters: never a fork after ``zenoh.open``). Each service logs to
 ``<out>/<run>.logs/<service>.log``. If any process exits early, or on SIGINT/SIGTERM, all
 others are terminated (then killed after a grace period): no orphan is left.
 """
@@ -19,7 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from thermalsim.runtime.bus import free_tcp_port
-from thermalsim.runtime.plan import COORDINATOR, make_core, service_module, service_names
+from thermalsim.runtime.declare import COORDINATOR
+from thermalsim.runtime.plan import Plan, build_plan
 from thermalsim.scenario import Scenario
 
 log = logging.getLogger("thermalsim.launch")
@@ -35,11 +37,16 @@ class LaunchResult:
     message: str = ""
 
 
-def validate_inputs(sc: Scenario) -> None:
-    """Build the weather and occupancy cores once in the launcher, so a gap in the weather or
-    a bad occupancy file is reported before any process starts."""
-    make_core("weather", sc, sc.run_id)
-    make_core("occupancy", sc, sc.run_id)
+def validate_inputs(sc: Scenario) -> Plan:
+    """Check the services table and its connection graph, and build every source core (no
+    inputs: the data readers) once in the launcher, so a gap in the weather or a bad occupancy
+    file is reported before any process starts."""
+    plan = build_plan(sc)
+    for name in plan.names:
+        spec = plan.spec(name)
+        if spec.is_source:
+            plan.make_core(name, sc, sc.run_id)
+    return plan
 
 
 def _wait_port(port: int, timeout_s: float, proc: subprocess.Popen) -> None:
@@ -64,8 +71,10 @@ def _tail(path: Path, n: int = 15) -> str:
 
 class Launcher:
     def __init__(self, sc: Scenario, scenario_path: str, out_dir: Path, *, progress: bool = True,
-                 log_level: str = "INFO", grace_s: float = 10.0, port: int | None = None):
+                 log_level: str = "INFO", grace_s: float = 10.0, port: int | None = None,
+                 plan: Plan | None = None):
         self.sc = sc
+        self.plan = plan or build_plan(sc)
         self.scenario_path = scenario_path
         self.out_dir = Path(out_dir)
         self.progress = progress
@@ -134,13 +143,11 @@ class Launcher:
                 coord_argv.append("--no-progress")
             coord = self._spawn(COORDINATOR, coord_argv, None)   # its progress bar goes to the terminal
             _wait_port(port, 30.0, coord)
-            for name in service_names(self.sc):
-                argv = ["-m", service_module(name), *common]
-                if name.startswith("spot-"):
-                    argv += ["--service", name]
-                if name == "logger":
+            for row in self.plan.rows:
+                argv = ["-m", row.module, *common, "--service", row.name]
+                if self.plan.spec(row.name).records_all:
                     argv += ["--out", str(self.mcap_path)]
-                self._spawn(name, argv, log_dir / f"{name}.log")
+                self._spawn(row.name, argv, log_dir / f"{row.name}.log")
             log.info("started %d processes (coordinator + %d services) on %s", len(self.procs),
                      len(self.procs) - 1, endpoint)
             # watch: the coordinator ends the run; a service that dies is reported by the

@@ -12,13 +12,14 @@ from typing import Any
 from thermalsim.protocols.codec import ProtocolError, register
 
 __all__ = [
-    "Header", "Tick", "RunControl", "ServiceReady", "ServiceDone", "WeatherActual", "WeatherForecast",
-    "OccupancyActual", "OccupancyForecast", "OccupancyDayPlan", "RoomStates", "AhuCommand", "AhuState", "SpotCommand",
+    "Header", "Grant", "RunControl", "ServiceReady", "Progress", "WeatherActual", "WeatherForecast",
+    "OccupancyActual", "OccupancyForecast", "OccupancyDayPlan", "RoomStates", "PlantState", "AhuCommand", "AhuState",
+    "SpotCommand",
     "ErrorReport", "Diagnostics", "PROTOCOL_VERSION",
 ]
 
 #: Bumped on any incompatible change of any message; services refuse to join a run of another.
-PROTOCOL_VERSION = "1"
+PROTOCOL_VERSION = "2"
 
 
 def F(unit: str = "", minimum: float | None = None, maximum: float | None = None, description: str = "",
@@ -49,11 +50,16 @@ class Header:
 
 @register
 @dataclass(frozen=True)
-class Tick(Header):
-    """Coordinator releases tick k: services may compute and publish their tick-k messages."""
+class Grant(Header):
+    """Coordinator: services may compute and publish every tick below ``until_tick``.
 
-    SCHEMA_NAME = "thermalsim.Tick"
+    The window that bounds how far any service runs ahead of the slowest one (flow control
+    only: a grant never changes a value, docs/causality.md). ``tick`` is the slowest service's
+    progress when the grant was issued."""
+
+    SCHEMA_NAME = "thermalsim.Grant"
     SCHEMA_VERSION = 1
+    until_tick: int = F("tick", 0, None, "first tick not yet granted")
     n_ticks: int = F("tick", 1, None, "total ticks in the run")
 
 
@@ -74,19 +80,23 @@ class ServiceReady(Header):
     """A service has declared all its subscriptions and sees every peer it publishes to."""
 
     SCHEMA_NAME = "thermalsim.ServiceReady"
-    SCHEMA_VERSION = 1
+    SCHEMA_VERSION = 2
     role: str = F(description="service role, e.g. plant, spot")
     protocol_version: str = F(description="PROTOCOL_VERSION of the service")
+    declaration: str = F(description="digest of the run's service declarations as this service built them")
 
 
 @register
 @dataclass(frozen=True)
-class ServiceDone(Header):
-    """A service finished tick k after publishing ``n_published`` data messages for it."""
+class Progress(Header):
+    """A service has completed every tick up to and including ``tick`` (flow control and stall
+    diagnosis; not recorded). ``waiting_for`` lists the inputs of the next tick still missing
+    when the service reports because it is blocked (empty in the periodic reports)."""
 
-    SCHEMA_NAME = "thermalsim.ServiceDone"
+    SCHEMA_NAME = "thermalsim.Progress"
     SCHEMA_VERSION = 1
-    n_published: int = F("messages", 0, None, "data messages published for this tick")
+    waiting_for: tuple[str, ...] = F(description="topic suffixes of missing next-tick inputs")
+    blocked_s: float = F("s", 0.0, None, "wall-clock seconds blocked on them (diagnostics only)")
 
 
 @register
@@ -174,21 +184,40 @@ class OccupancyDayPlan(Header):
 @register
 @dataclass(frozen=True)
 class RoomStates(Header):
-    """Thermal state of every room at the instant t_k (start of tick k)."""
+    """What the building's sensors read at the instant t_k (start of tick k), per room.
+
+    Measurements only: the room-air thermostat (``t_un_c``, the unoccupied region), the
+    occupied-zone sensor at the desk (``t_oc_c``, e.g. on the SPOT device) and the return-air
+    temperature. A controller that needs the model's internal state estimates it
+    (thermalsim.control.estimator); the plant's own state travels on ``plant/state``."""
 
     SCHEMA_NAME = "thermalsim.RoomStates"
+    SCHEMA_VERSION = 2
+    room_ids: tuple[str, ...] = F(description="rooms, in building order")
+    t_oc_c: tuple[float, ...] = F("degC", -60.0, 90.0, "occupied-zone (desk) temperature")
+    t_un_c: tuple[float, ...] = F("degC", -60.0, 90.0, "room-air (unoccupied-region) temperature")
+    t_return_c: float = F("degC", -60.0, 90.0, "return-air temperature")
+
+    def check(self) -> None:
+        _same_length(self.SCHEMA_NAME, self.room_ids, ("t_oc_c", self.t_oc_c), ("t_un_c", self.t_un_c))
+
+
+@register
+@dataclass(frozen=True)
+class PlantState(Header):
+    """The simulated plant's internal state at t_k (no building can measure it): recorded so
+    that a recording alone lets a test re-derive every plant step (docs/causality.md). No
+    controller reads it."""
+
+    SCHEMA_NAME = "thermalsim.PlantState"
     SCHEMA_VERSION = 1
     room_ids: tuple[str, ...] = F(description="rooms, in building order")
-    t_oc_c: tuple[float, ...] = F("degC", -60.0, 90.0, "occupied-region temperature")
-    t_un_c: tuple[float, ...] = F("degC", -60.0, 90.0, "unoccupied-region (room-air) temperature")
     t_base_c: tuple[float, ...] = F("degC", -60.0, 90.0, "integrated model state (T_un, or T_hv in literal form)")
-    delta_k: tuple[float, ...] = F("K", -50.0, 50.0, "occupied-region offset")
-    t_return_c: float = F("degC", -60.0, 90.0, "return-air temperature (mean T_un)")
+    delta_k: tuple[float, ...] = F("K", -50.0, 50.0, "occupied-region offset Delta")
     model: str = F(choices=("single-region", "two-region-conserving", "two-region-literal"))
 
     def check(self) -> None:
-        _same_length(self.SCHEMA_NAME, self.room_ids, ("t_oc_c", self.t_oc_c), ("t_un_c", self.t_un_c),
-                     ("t_base_c", self.t_base_c), ("delta_k", self.delta_k))
+        _same_length(self.SCHEMA_NAME, self.room_ids, ("t_base_c", self.t_base_c), ("delta_k", self.delta_k))
 
 
 @register

@@ -1,5 +1,6 @@
 """Run-scoped topic keys. Every key starts with ``thermalsim/<run_id>/`` so two runs on one
-machine never mix. Rates and validity: docs/causality.md."""
+machine never mix. Who publishes which topic, at which rate, and who reads it, is declared by
+the services (thermalsim.runtime.declare) and tabled in docs/causality.md."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -11,10 +12,10 @@ PREFIX = "thermalsim"
 
 #: topic suffix (with {room} / {service} placeholders) -> message type
 TOPIC_TYPES: dict[str, type] = {
-    "clock/tick": m.Tick,
+    "clock/grant": m.Grant,
     "clock/control": m.RunControl,
     "svc/{service}/ready": m.ServiceReady,
-    "svc/{service}/done": m.ServiceDone,
+    "svc/{service}/progress": m.Progress,
     "svc/{service}/error": m.ErrorReport,
     "weather/actual": m.WeatherActual,
     "weather/forecast": m.WeatherForecast,
@@ -22,6 +23,7 @@ TOPIC_TYPES: dict[str, type] = {
     "occupancy/forecast": m.OccupancyForecast,
     "occupancy/day-plan": m.OccupancyDayPlan,
     "plant/rooms": m.RoomStates,
+    "plant/state": m.PlantState,
     "plant/ahu": m.AhuState,
     "control/ahu": m.AhuCommand,
     "spot/{room}/command": m.SpotCommand,
@@ -81,7 +83,7 @@ class Topics:
     def alive_all(self) -> str:
         return f"{self.root}/alive/*"
 
-    tick = property(lambda self: self.key("clock/tick"))
+    grant = property(lambda self: self.key("clock/grant"))
     control = property(lambda self: self.key("clock/control"))
     weather_actual = property(lambda self: self.key("weather/actual"))
     weather_forecast = property(lambda self: self.key("weather/forecast"))
@@ -97,8 +99,8 @@ class Topics:
     def ready(self, service: str) -> str:
         return self.key(f"svc/{_valid_segment(service)}/ready")
 
-    def done(self, service: str) -> str:
-        return self.key(f"svc/{_valid_segment(service)}/done")
+    def progress(self, service: str) -> str:
+        return self.key(f"svc/{_valid_segment(service)}/progress")
 
     def error(self, service: str) -> str:
         return self.key(f"svc/{_valid_segment(service)}/error")

@@ -20,8 +20,8 @@ def test_recorded_stream_obeys_the_tick_rule(make_scenario, tmp_path):
     by = defaultdict(dict)
     for topic, m in decoded_messages(path):
         by[topic.split("/", 2)[2]][m.tick] = m
-    rooms, ahu, cmd, occ, wx = (by[k] for k in ("plant/rooms", "plant/ahu", "control/ahu", "occupancy/actual",
-                                                 "weather/actual"))
+    rooms, state, ahu, cmd, occ, wx = (by[k] for k in ("plant/rooms", "plant/state", "plant/ahu", "control/ahu",
+                                                        "occupancy/actual", "weather/actual"))
     params = sc.building.stacked_params()
     n = sc.n_ticks
     assert sorted(rooms) == list(range(n)) and sorted(ahu) == list(range(n))
@@ -30,14 +30,15 @@ def test_recorded_stream_obeys_the_tick_rule(make_scenario, tmp_path):
         c = cmd[k - k % 20]
         np.testing.assert_allclose(ahu[k].room_flow_m3_s, c.room_flow_m3_s)   # held [k0, k0 + 20)
         assert ahu[k].supply_temp_c == c.supply_temp_c
-        s = rooms[k]
+        s, x = rooms[k], state[k]
         duty = [by[f"spot/{r}/command"][k].heater_duty for r in sc.rooms]
-        nxt = two_region_step(RoomState(np.array(s.t_base_c), np.array(s.delta_k), np.array(s.t_un_c)),
+        nxt = two_region_step(RoomState(np.array(x.t_base_c), np.array(x.delta_k), np.array(s.t_un_c)),
                               supply_temp_c=ahu[k].supply_temp_c, room_flow_m3_s=np.array(ahu[k].room_flow_m3_s),
                               t_out_c=wx[k].t_out_c, occupied=np.array(occ[k].occupied), heater_duty=np.array(duty),
                               tau_s=30, params=params)
         np.testing.assert_allclose(rooms[k + 1].t_un_c, nxt.t_un_c, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(rooms[k + 1].delta_k, nxt.delta_k, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(state[k + 1].delta_k, nxt.delta_k, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rooms[k + 1].t_oc_c, nxt.t_oc_c, rtol=0, atol=1e-12)   # the desk sensor
         # SPOT at tick k acted on the state at t_k and the actual occupancy of tick k
         for i, r in enumerate(sc.rooms):
             spot = by[f"spot/{r}/command"][k]

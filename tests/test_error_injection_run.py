@@ -49,7 +49,7 @@ def test_no_candidate_is_a_clear_error(make_scenario):
 
     sc = load_scenario(make_scenario("e5", hours=0.5, error=5.0))
     with pytest.raises(NoCandidateError, match="5 % ± 1 pp"):
-        OccupancyCore(sc, sc.run_id)
+        OccupancyCore.for_scenario(sc, sc.run_id)
 
 
 def test_weather_forecast_error_reaches_the_controller_only(make_scenario, tmp_path):
@@ -59,11 +59,11 @@ def test_weather_forecast_error_reaches_the_controller_only(make_scenario, tmp_p
 
     sc = load_scenario(make_scenario("wx", hours=2.0))
     noisy = dataclasses.replace(sc, forecast_uncertainty="high")
-    clean_core, noisy_core = WeatherCore(sc, "r"), WeatherCore(noisy, "r")
+    clean_core, noisy_core = WeatherCore.for_scenario(sc, "r"), WeatherCore.for_scenario(noisy, "r")
     np.testing.assert_array_equal(clean_core.actual_c, noisy_core.actual_c)       # the plant's weather is real
     f0, f1 = clean_core.forecast(120), noisy_core.forecast(120)
     assert np.abs(f1 - f0).max() > 0.01                                            # the forecast is not
-    np.testing.assert_array_equal(f1, WeatherCore(noisy, "r").forecast(120))     # seeded: reproducible
+    np.testing.assert_array_equal(f1, WeatherCore.for_scenario(noisy, "r").forecast(120))     # seeded: reproducible
     np.testing.assert_allclose(clean_core.forecast(120)[:6].mean(),
                                clean_core.actual_c[120:240].mean(), atol=1e-9)      # perfect forecast = interval means
 
@@ -88,7 +88,7 @@ def test_eligible_actuals_share_days_across_levels(make_scenario):
     from thermalsim.services.occupancy.core import OccupancyCore
 
     base = load_scenario(make_scenario("elig", hours=0.5))
-    cores = {e: OccupancyCore(dataclasses.replace(base, occupancy_actuals="eligible", occupancy_error_pct=e), "r")
+    cores = {e: OccupancyCore.for_scenario(dataclasses.replace(base, occupancy_actuals="eligible", occupancy_error_pct=e), "r")
              for e in (0.0, 5.0, 20.0)}
     actual = {e: {r: c.assignment.actual[r].tobytes() for r in base.rooms} for e, c in cores.items()}
     assert actual[0.0] == actual[5.0] == actual[20.0]          # the same actual days at every level

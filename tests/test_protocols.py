@@ -17,8 +17,7 @@ HDR = dict(run_id="r1", tick=3, sim_time_s=90, source="plant")
 
 
 def rooms_msg(**kw):
-    base = dict(**HDR, room_ids=("a", "b"), t_oc_c=(21.0, 22.0), t_un_c=(21.0, 21.5), t_base_c=(21.0, 21.5),
-                delta_k=(0.0, 0.5), t_return_c=21.25, model="two-region-conserving")
+    base = dict(**HDR, room_ids=("a", "b"), t_oc_c=(21.0, 22.0), t_un_c=(21.0, 21.5), t_return_c=21.25)
     base.update(kw)
     return RoomStates(**base)
 

@@ -54,6 +54,7 @@ class Scenario:
     output_dir: str = "runs"
     comfort_override: tuple[float, float] | None = None
     duration_h: float | None = None      # shorter than days*24 for quick runs (tests)
+    services_table: str = "default"      # the services of the run: a table in deploy/services/ or a path
 
     @property
     def rooms(self) -> tuple[str, ...]:
@@ -120,8 +121,8 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "<syntax>", str(exc)) from None
-    _known(doc, {"run", "building", "plant", "weather", "occupancy", "controller", "spot", "output", "comfort"},
-           path, "<top>")
+    _known(doc, {"run", "building", "plant", "weather", "occupancy", "controller", "spot", "output", "comfort",
+                 "services"}, path, "<top>")
     run = _t(doc, "run", path)
     _known(run, {"name", "start_date", "days", "seed", "season", "warmup_days", "duration_h"}, path, "run")
     name = _val(run, "name", str, path, "run.name")
@@ -230,6 +231,12 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
             raise ConfigError(path, "comfort.t_low_c", "must be below comfort.t_high_c")
         override = (lo, hi)
 
+    svt = _t(doc, "services", path)
+    _known(svt, {"table"}, path, "services")
+    services_table = _val(svt, "table", str, path, "services.table", "default")
+    if "/" in services_table or services_table.endswith(".toml"):
+        services_table = str(_resolve(services_table, base))
+
     out = _t(doc, "output", path)
     _known(out, {"dir"}, path, "output")
     out_dir = _val(out, "dir", str, path, "output.dir", "runs")
@@ -242,6 +249,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         controller=kind, controller_options=dict(options), spot_enabled=spot,
         decision_period_ticks=period_s // TICK_S, horizon_steps=horizon_steps, output_dir=out_dir,
         comfort_override=override, duration_h=None if duration_h == days * 24 else duration_h,
+        services_table=services_table,
     )
 
 

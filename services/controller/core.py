@@ -1,12 +1,19 @@
 """Controller core: builds an Observation every decision tick and publishes the command.
 
-Requires at every tick: plant/rooms, occupancy/actual (to know recent measured occupancy),
-weather/actual. At decision ticks (every 10 min) also weather/forecast and
-occupancy/forecast, and - with SPOT - the SPOT commands of the previous tick. The command is
-published at tick k and holds for ``decision_period_ticks`` ticks. The supply temperature may
-change only on the hour (paper §3.3): at other decisions the previous u is kept. An exception
-in a controller never stops the run: the schedule controller's command is used and the fault
-is recorded (status 'fallback-schedule', an ErrorReport).
+What the controller service reads follows from what its controller declares it consumes
+(``ControllerSpec.consumes`` in thermalsim.control.registry): the measured room
+temperatures at decision ticks (always: the schedule fallback needs them), measured occupancy
+every tick (``occupied_now`` / ``occupied_recent``), the outdoor temperature and the
+forecasts at decision ticks, the SPOT commands of the previous tick. A controller that
+consumes the model state (``t_base_c``, ``delta_k``: the MPC) gets it from the state
+estimator (thermalsim.control.estimator), fed every tick with the previous tick's measured
+occupancy and SPOT heater duty - never from the plant.
+
+The command is published at tick k and holds for ``decision_period_ticks`` ticks. The supply
+temperature may change only on the hour (paper §3.3, ``hold_supply_temp``, enforced here for
+every controller). An exception in a controller never stops the run: the schedule
+controller's command is used and the fault is recorded (status 'fallback-schedule' and an
+ErrorReport published before the command).
 """
 from __future__ import annotations
 
@@ -14,14 +21,23 @@ import logging
 
 import numpy as np
 
-from thermalsim.control.base import ControllerContext, Decision, Observation
-from thermalsim.control.registry import make_controller
+from thermalsim.control.base import ControllerContext, Decision, Observation, hold_supply_temp
+from thermalsim.control.estimator import DeltaObserver
+from thermalsim.control.registry import controller_spec, make_controller
 from thermalsim.control.schedule import ScheduleController
-from thermalsim.protocols import AhuCommand, ErrorReport
-from thermalsim.runtime.core import Outbound, ServiceCore
+from thermalsim.protocols import (
+    AhuCommand, ErrorReport, OccupancyActual, OccupancyForecast, RoomStates, SpotCommand, WeatherActual,
+    WeatherForecast,
+)
+from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
+from thermalsim.runtime.declare import EVERY_TICK, Every, Input, Output, ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S, Scenario
 
 log = logging.getLogger(__name__)
+
+_STATE = frozenset({"t_base_c", "delta_k"})
+_OCCUPANCY = frozenset({"occupied_now", "occupied_recent"})
+_SPOT = frozenset({"spot_fan_m_s", "spot_heater_duty"})
 
 
 def controller_context(sc: Scenario) -> ControllerContext:
@@ -33,96 +49,149 @@ def controller_context(sc: Scenario) -> ControllerContext:
     )
 
 
-class ControllerCore(ServiceCore):
-    name = "controller"
-    role = "controller"
-    history_ticks = 2
+def controller_inputs(sc: Scenario) -> tuple[Input, ...]:
+    """The controller service's inputs, derived from what its controller consumes."""
+    consumes = controller_spec(sc.controller).consumes
+    decision = Every(sc.decision_period_ticks)
+    inputs = [Input("plant/rooms", RoomStates, decision, description="measured temperatures at t_k")]
+    if consumes & (_OCCUPANCY | _STATE):
+        inputs.append(Input("occupancy/actual", OccupancyActual, EVERY_TICK, description="measured occupancy"))
+    if consumes & _STATE:
+        inputs.append(Input("occupancy/actual", OccupancyActual, EVERY_TICK, lag_ticks=1,
+                            description="the estimator's occupant heat of tick k-1"))
+    if "t_out_now_c" in consumes:
+        inputs.append(Input("weather/actual", WeatherActual, decision, description="outdoor temperature now"))
+    if "weather_forecast_c" in consumes:
+        inputs.append(Input("weather/forecast", WeatherForecast, decision))
+    if "occupancy_forecast" in consumes:
+        inputs.append(Input("occupancy/forecast", OccupancyForecast, decision))
+    if sc.spot_enabled and consumes & (_SPOT | _STATE):
+        rate = EVERY_TICK if consumes & _STATE else decision
+        inputs += [Input(f"spot/{r}/command", SpotCommand, rate, lag_ticks=1,
+                         description="SPOT use of tick k-1 (estimator heater duty; SA plan)") for r in sc.rooms]
+    return tuple(inputs)
 
-    def __init__(self, scenario: Scenario, run_id: str):
-        super().__init__()
+
+class ControllerCore(ServiceCore):
+    """The central controller service (see the module docstring)."""
+
+    @classmethod
+    def declare(cls, ctx: ServiceContext) -> ServiceSpec:
+        sc = ctx.scenario
+        return service_spec(ctx.name, "controller", inputs=controller_inputs(sc),
+                            description=f"central controller ({sc.controller})", outputs=(
+            Output("control/ahu", AhuCommand, Every(sc.decision_period_ticks), phase="step",
+                   description="u, r and room flows for the next decision period"),
+        ))
+
+    def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        super().__init__(ctx, spec)
+        scenario = ctx.scenario
         self.sc = scenario
-        self.run_id = run_id
         self.rooms = scenario.rooms
-        self.ctx = controller_context(scenario)
-        self.controller = make_controller(scenario.controller, self.ctx)
-        self.fallback = ScheduleController(self.ctx, "paper")
-        subs = ["plant/rooms", "occupancy/actual", "weather/actual", "weather/forecast", "occupancy/forecast"]
-        if scenario.spot_enabled:
-            subs.append("spot/*/command")
-        self.subscriptions = tuple(subs)
+        self.ctx_c = controller_context(scenario)
+        self.consumes = controller_spec(scenario.controller).consumes
+        self.controller = make_controller(scenario.controller, self.ctx_c)
+        self.fallback = ScheduleController(self.ctx_c, "paper")
         self.previous: Decision | None = None
-        self.recent = np.zeros(len(self.rooms), dtype=np.uint8)
+        n = len(self.rooms)
+        self.recent = np.zeros(n, dtype=np.uint8)
+        self.spot_topics = tuple(f"spot/{r}/command" for r in self.rooms) if scenario.spot_enabled else ()
+        self.estimator: DeltaObserver | None = None
+        if self.consumes & _STATE:
+            self.estimator = DeltaObserver(self._model_params(), scenario.plant_model, float(TICK_S), n)
+        self.nan_rooms = np.full(n, np.nan)
+
+    def _model_params(self):  # type: ignore[no-untyped-def]
+        """The controller's model parameters (the building's, with the MPC's model_params overrides)."""
+        b = self.sc.building
+        override = dict(self.sc.controller_options.get("model_params", {}))
+        if not override:
+            return b.stacked_params()
+        from thermalsim.building import Building
+        from dataclasses import replace
+        rooms = tuple(p.with_overrides(override) for p in b.room_params)
+        return Building.stacked_params(replace(b, room_params=rooms))
 
     def is_decision(self, tick: int) -> bool:
         return tick % self.sc.decision_period_ticks == 0
 
-    def required(self, tick: int) -> list[str]:
-        req = ["plant/rooms", "occupancy/actual", "weather/actual"]
-        if self.is_decision(tick):
-            req += ["weather/forecast", "occupancy/forecast"]
-            if self.sc.spot_enabled and tick > 0:
-                req += [f"spot/{r}/command" for r in self.rooms]
-        return req
-
-    def _spot_prev(self, tick: int) -> tuple[np.ndarray, np.ndarray]:
+    def _spot_prev(self, tick: int, inputs: TickInputs) -> tuple[np.ndarray, np.ndarray]:
         n = len(self.rooms)
-        if not self.sc.spot_enabled or tick == 0:
+        if not self.spot_topics or tick == 0 or not self.consumes & _SPOT:
             return np.zeros(n), np.zeros(n)
-        msgs = [self.inbox.get(f"spot/{r}/command", tick - 1) for r in self.rooms]
+        msgs = [inputs.get(t, lag=1) for t in self.spot_topics]
         return np.array([m.fan_speed_m_s for m in msgs]), np.array([m.heater_duty for m in msgs])
 
-    def observation(self, tick: int) -> Observation:
-        rooms = self.inbox.get("plant/rooms", tick)
-        occ = self.inbox.get("occupancy/actual", tick)
-        wf = self.inbox.get("weather/forecast", tick)
-        of = self.inbox.get("occupancy/forecast", tick)
-        fan, heat = self._spot_prev(tick)
+    def observation(self, tick: int, inputs: TickInputs) -> Observation:
+        c = self.consumes
+        rooms = inputs.get("plant/rooms")
+        t_oc, t_un = np.array(rooms.t_oc_c), np.array(rooms.t_un_c)
+        if self.estimator is not None:
+            t_base, delta = self.estimator.state(t_un)
+        else:
+            t_base, delta = self.nan_rooms, self.nan_rooms
+        occ_now = (np.array(inputs.get("occupancy/actual").occupied, dtype=np.uint8) if c & (_OCCUPANCY | _STATE)
+                   else np.zeros(len(self.rooms), dtype=np.uint8))
+        fan, heat = self._spot_prev(tick, inputs)
         return Observation(
-            tick=tick, sim_time_s=tick * TICK_S, local_time=self.ctx.local_time(tick * TICK_S),
-            t_oc_c=np.array(rooms.t_oc_c), t_un_c=np.array(rooms.t_un_c), t_base_c=np.array(rooms.t_base_c),
-            delta_k=np.array(rooms.delta_k), occupied_now=np.array(occ.occupied, dtype=np.uint8),
-            occupied_recent=self.recent.copy(), t_out_now_c=float(self.inbox.get("weather/actual", tick).t_out_c),
-            weather_forecast_c=np.array(wf.t_out_c), occupancy_forecast=np.array(of.occupied, dtype=np.uint8),
+            tick=tick, sim_time_s=tick * TICK_S, local_time=self.ctx_c.local_time(tick * TICK_S),
+            t_oc_c=t_oc, t_un_c=t_un, t_base_c=t_base, delta_k=delta, occupied_now=occ_now,
+            occupied_recent=self.recent.copy(),
+            t_out_now_c=float(inputs.get("weather/actual").t_out_c) if "t_out_now_c" in c else float("nan"),
+            weather_forecast_c=np.array(inputs.get("weather/forecast").t_out_c) if "weather_forecast_c" in c
+            else np.zeros(0),
+            occupancy_forecast=np.array(inputs.get("occupancy/forecast").occupied, dtype=np.uint8)
+            if "occupancy_forecast" in c else np.zeros((len(self.rooms), 0), dtype=np.uint8),
             spot_fan_m_s=fan, spot_heater_duty=heat, previous=self.previous,
         )
 
-    def step(self, tick: int) -> list[Outbound]:
+    def _advance_estimator(self, tick: int, inputs: TickInputs) -> None:
+        if self.estimator is None or tick == 0:
+            return
+        occ = inputs.get("occupancy/actual", lag=1).occupied
+        heat = [inputs.get(t, lag=1).heater_duty for t in self.spot_topics] if self.spot_topics else \
+            [0.0] * len(self.rooms)
+        self.estimator.advance(np.asarray(occ, dtype=float), np.asarray(heat, dtype=float))
+
+    def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
+        self._advance_estimator(tick, inputs)
+        tracks_occupancy = bool(self.consumes & (_OCCUPANCY | _STATE))
+        occ_now = np.array(inputs.get("occupancy/actual").occupied, dtype=np.uint8) if tracks_occupancy else None
+        if not self.is_decision(tick):
+            if occ_now is not None:
+                self.recent = np.maximum(self.recent, occ_now)
+            return []
         out: list[Outbound] = []
-        occ_now = np.array(self.inbox.get("occupancy/actual", tick).occupied, dtype=np.uint8)
-        if self.is_decision(tick):
-            obs = self.observation(tick)
-            try:
-                decision = self.controller.decide(obs)
-            except Exception as exc:  # a controller fault must not stop the building
-                log.exception("controller %s failed at tick %d; using the schedule", self.controller.name, tick)
-                d = self.fallback.decide(obs)
-                decision = Decision(d.supply_temp_c, d.recirc_fraction, d.room_flow_m3_s, status="fallback-schedule",
-                                    note=f"controller error: {type(exc).__name__}: {exc}"[:500])
-                out.append(("svc/controller/error", ErrorReport(
-                    run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-                    topic="control/ahu", reason=decision.note)))
-            on_the_hour = obs.local_time.minute == 0 and obs.local_time.second == 0
-            u = decision.supply_temp_c
-            note = decision.note
-            if self.previous is not None and not on_the_hour and abs(u - self.previous.supply_temp_c) > 1e-9:
-                note = f"{note}; u held at {self.previous.supply_temp_c:.3f} (changes only on the hour)"
-                u = self.previous.supply_temp_c
-            decision = Decision(u, decision.recirc_fraction, np.asarray(decision.room_flow_m3_s, dtype=float),
-                                decision.status, decision.comfort_slack_k, decision.planned_heater_duty,
-                                decision.planned_fan_effect_pmv, note)
-            self.previous = decision
-            out.append(("control/ahu", AhuCommand(
-                run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-                controller=self.controller.name, supply_temp_c=float(u),
-                recirc_fraction=float(decision.recirc_fraction), room_ids=self.rooms,
-                room_flow_m3_s=tuple(float(v) for v in decision.room_flow_m3_s),
-                valid_ticks=self.sc.decision_period_ticks, status=decision.status,
-                comfort_slack_k=float(max(decision.comfort_slack_k, 0.0)),
-                planned_heater_duty=tuple(float(x) for x in decision.planned_heater_duty),
-                planned_fan_effect_pmv=tuple(float(x) for x in decision.planned_fan_effect_pmv),
-                note=note[:1000],
-            )))
+        obs = self.observation(tick, inputs)
+        try:
+            decision = self.controller.decide(obs)
+        except Exception as exc:  # a controller fault must not stop the building
+            log.exception("controller %s failed at tick %d; using the schedule", self.controller.name, tick)
+            d = self.fallback.decide(obs)
+            decision = Decision(d.supply_temp_c, d.recirc_fraction, d.room_flow_m3_s, status="fallback-schedule",
+                                note=f"controller error: {type(exc).__name__}: {exc}"[:500])
+            out.append((f"svc/{self.name}/error", ErrorReport(
+                **self.header(tick), topic="control/ahu", reason=decision.note)))
+        prev_u = self.previous.supply_temp_c if self.previous is not None else None
+        u, held = hold_supply_temp(decision.supply_temp_c, prev_u, obs.local_time)
+        note = decision.note
+        if held:
+            note = f"{note}; u held at {u:.3f} (changes only on the hour)"
+        decision = Decision(u, decision.recirc_fraction, np.asarray(decision.room_flow_m3_s, dtype=float),
+                            decision.status, decision.comfort_slack_k, decision.planned_heater_duty,
+                            decision.planned_fan_effect_pmv, note)
+        self.previous = decision
+        out.append(("control/ahu", AhuCommand(
+            **self.header(tick), controller=self.controller.name, supply_temp_c=float(u),
+            recirc_fraction=float(decision.recirc_fraction), room_ids=self.rooms,
+            room_flow_m3_s=tuple(float(v) for v in decision.room_flow_m3_s),
+            valid_ticks=self.sc.decision_period_ticks, status=decision.status,
+            comfort_slack_k=float(max(decision.comfort_slack_k, 0.0)),
+            planned_heater_duty=tuple(float(x) for x in decision.planned_heater_duty),
+            planned_fan_effect_pmv=tuple(float(x) for x in decision.planned_fan_effect_pmv),
+            note=note[:1000],
+        )))
+        if occ_now is not None:
             self.recent = occ_now.copy()      # recent = measured occupancy since this decision
-        else:
-            self.recent = np.maximum(self.recent, occ_now)
         return out

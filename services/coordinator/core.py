@@ -1,11 +1,17 @@
-"""Coordinator: starts the run when every service is present, releases ticks in lockstep and
-stops (or aborts) the run.
+"""Coordinator: the run's clock. It starts the run when every service is present, bounds how
+far anyone runs ahead, watches progress, and stops (or aborts) the run.
 
-Tick k is released only after every simulation service has published ``done`` for tick k-1;
-the logger may lag by at most ``logger_lag_ticks`` (it writes each tick sorted by topic, so
-its lag never changes the recording) and has written every tick before the run stops. A service whose liveliness token disappears
-(crash, ``kill -9``: reported by Zenoh within about 0.5 s) aborts the run at once, naming the
-service; every service then stops and the logger finishes its MCAP as 'aborted'.
+No barrier: determinism comes from the dataflow (every service steps tick k once the inputs
+its declaration requires are in), so the coordinator only grants a window - every tick below
+``until_tick`` may be computed - and moves it on as the slowest service reports progress
+(``svc/<name>/progress`` every few ticks). The slowest service is the recorder, downstream of
+everyone, so a recorded tick is a completed one. The run stops once every service has
+completed the last tick. If the slowest service makes no progress for ``stall_timeout_s``,
+the run is aborted and the coordinator names the service the others are waiting on (derived
+from the declarations: who owns the topic each blocked service is missing). A service whose
+liveliness token disappears (crash, ``kill -9``: reported by Zenoh within about 0.5 s) aborts
+the run at once, naming the service; every service then stops and the recorder finishes its
+MCAP as 'aborted'.
 """
 from __future__ import annotations
 
@@ -15,13 +21,17 @@ from dataclasses import dataclass
 
 from tqdm import tqdm
 
-from thermalsim.protocols import ProtocolError, RunControl, ServiceDone, ServiceReady, Tick, Topics, decode, encode
+from thermalsim.protocols import Grant, Progress, ProtocolError, RunControl, ServiceReady, Topics, decode, encode
 from thermalsim.protocols.messages import PROTOCOL_VERSION, ErrorReport
 from thermalsim.runtime.bus import ZenohBus
-from thermalsim.runtime.plan import COORDINATOR, service_names
+from thermalsim.runtime.declare import COORDINATOR
+from thermalsim.runtime.plan import Plan
 from thermalsim.scenario import TICK_S, Scenario
 
 log = logging.getLogger("thermalsim.coordinator")
+
+#: how far (ticks) any service may run ahead of the slowest one
+WINDOW_TICKS = 60
 
 
 class RunAborted(RuntimeError):
@@ -34,21 +44,26 @@ class CoordinatorResult:
     reason: str
     ticks_done: int
     wall_s: float
+    loop_s: float = 0.0          # from the start of tick 0 to the last tick completed
+    startup_s: float = 0.0       # from the router's start to every service ready
 
 
 class Coordinator:
-    def __init__(self, sc: Scenario, run_id: str, bus: ZenohBus, *, ready_timeout_s: float = 90.0,
-                 tick_timeout_s: float = 600.0, progress: bool = True, logger_lag_ticks: int = 40):
+    def __init__(self, sc: Scenario, run_id: str, bus: ZenohBus, plan: Plan, *, ready_timeout_s: float = 90.0,
+                 stall_timeout_s: float = 600.0, progress: bool = True, window_ticks: int = WINDOW_TICKS):
         self.sc = sc
         self.topics = Topics(run_id)
         self.bus = bus
-        self.planned = service_names(sc)
+        self.plan = plan
+        self.planned = list(plan.names)
         self.ready_timeout_s = ready_timeout_s
-        self.tick_timeout_s = tick_timeout_s
+        self.stall_timeout_s = stall_timeout_s
         self.progress = progress
+        self.window_ticks = window_ticks
         self.alive: set[str] = set()
-        self.logger_lag_ticks = logger_lag_ticks
-        self.logger_done = -1
+        self.done_through: dict[str, int] = {n: -1 for n in self.planned}
+        self.waiting: dict[str, tuple[str, ...]] = {}
+        self.granted = 0
 
     def _publish(self, suffix: str, msg: object) -> None:
         self.bus.publish(self.topics.key(suffix), encode(msg))
@@ -57,26 +72,44 @@ class Coordinator:
         self._publish("clock/control", RunControl(run_id=self.topics.run_id, tick=tick, sim_time_s=tick * TICK_S,
                                                   source=COORDINATOR, kind=kind, reason=reason))
 
-    def _events(self, timeout_s: float):
+    def _grant(self, until: int) -> None:
+        self.granted = until
+        k = max(min(self.done_through.values()), 0)
+        self._publish("clock/grant", Grant(run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S,
+                                           source=COORDINATOR, until_tick=until, n_ticks=self.sc.n_ticks))
+
+    def _events(self, timeout_s: float) -> ServiceReady | None:
         ev = self.bus.recv(timeout_s)
         if ev is None:
             return None
-        name = ev.key.rsplit("/", 1)[1] if ev.kind in ("alive", "dead") else None
-        if ev.kind == "alive":
-            self.alive.add(name)
-            return None
-        if ev.kind == "dead":
-            self.alive.discard(name)
-            if name in self.planned:
-                raise RunAborted(f"service '{name}' died (its liveliness token disappeared)")
+        if ev.kind in ("alive", "dead"):
+            name = ev.key.rsplit("/", 1)[1]
+            if ev.kind == "alive":
+                self.alive.add(name)
+            else:
+                self.alive.discard(name)
+                if name in self.planned:
+                    raise RunAborted(f"service '{name}' died (its liveliness token disappeared)")
             return None
         suffix = self.topics.suffix(ev.key)
+        parts = suffix.split("/")
+        if len(parts) != 3 or parts[0] != "svc" or self.plan.graph.owner_of(suffix) != parts[1]:
+            log.warning("coordinator ignored a message on %s (no service of this run owns it)", suffix)
+            return None
         try:
-            if suffix.endswith("/ready"):
-                return suffix, decode(ev.payload, ServiceReady)
-            if suffix.endswith("/done"):
-                return suffix, decode(ev.payload, ServiceDone)
-            if suffix.endswith("/error"):
+            if parts[2] == "ready":
+                return decode(ev.payload, ServiceReady)
+            if parts[2] == "progress":
+                msg = decode(ev.payload, Progress)
+                if msg.source == parts[1]:
+                    self.done_through[msg.source] = max(self.done_through[msg.source], msg.tick)
+                    if msg.waiting_for:
+                        self.waiting[msg.source] = msg.waiting_for
+                        log.info("%s blocked %.1f s at tick %d waiting for %s", msg.source, msg.blocked_s,
+                                 msg.tick + 1, ", ".join(msg.waiting_for))
+                    else:
+                        self.waiting.pop(msg.source, None)
+            elif parts[2] == "error":
                 rep = decode(ev.payload, ErrorReport)
                 log.warning("service %s rejected a message on %s at tick %d: %s", rep.source, rep.topic, rep.tick,
                             rep.reason)
@@ -86,78 +119,82 @@ class Coordinator:
 
     def wait_ready(self) -> None:
         ready: set[str] = set()
+        digest = self.plan.graph.digest()
         deadline = time.monotonic() + self.ready_timeout_s
         while ready != set(self.planned):
             if time.monotonic() > deadline:
                 raise RunAborted(f"services not ready after {self.ready_timeout_s:.0f} s: "
                                  f"{sorted(set(self.planned) - ready)}")
-            got = self._events(0.2)
-            if got and isinstance(got[1], ServiceReady):
-                msg = got[1]
-                if msg.protocol_version != PROTOCOL_VERSION:
-                    raise RunAborted(f"service '{msg.source}' speaks protocol {msg.protocol_version}, "
-                                     f"the coordinator {PROTOCOL_VERSION}")
-                ready.add(msg.source)
+            msg = self._events(0.2)
+            if msg is None:
+                continue
+            if msg.protocol_version != PROTOCOL_VERSION:
+                raise RunAborted(f"service '{msg.source}' speaks protocol {msg.protocol_version}, "
+                                 f"the coordinator {PROTOCOL_VERSION}")
+            if msg.declaration != digest:
+                raise RunAborted(f"service '{msg.source}' built other service declarations ({msg.declaration}) "
+                                 f"than the coordinator ({digest}): different scenario or services table?")
+            ready.add(msg.source)
         log.info("all %d services ready", len(ready))
 
-    def run(self) -> CoordinatorResult:
+    def _subscribe(self) -> None:
         t = self.topics
-        for key in ("svc/*/ready", "svc/*/done", "svc/*/error"):
-            self.bus.subscribe(t.key(key))
+        for kind in ("ready", "progress", "error"):
+            self.bus.subscribe(t.key(f"svc/*/{kind}"))
+        for key in ("clock/grant", "clock/control"):
+            self.bus.declare_publisher(t.key(key))
         self.bus.watch_liveliness(t.alive_all)
         self.bus.declare_alive(t.alive(COORDINATOR))
+
+    def run(self) -> CoordinatorResult:
+        self._subscribe()
         t0 = time.monotonic()
-        k = 0
+        n = self.sc.n_ticks
+        low = -1
+        t_loop = t0
         try:
             self.wait_ready()
+            t_loop = time.monotonic()
             self._control(0, "start", "all services ready")
-            n = self.sc.n_ticks
+            self._grant(min(self.window_ticks, n))
             bar = tqdm(total=n, desc=f"{self.sc.name}", unit="tick", disable=not self.progress, mininterval=0.5)
-            sim_services = [s for s in self.planned if s != "logger"]
-            for k in range(n):
-                self._publish("clock/tick", Tick(run_id=t.run_id, tick=k, sim_time_s=k * TICK_S, source=COORDINATOR,
-                                                 n_ticks=n))
-                done: set[str] = set()
-                deadline = time.monotonic() + self.tick_timeout_s
-                while len(done) < len(sim_services) or self.logger_done < k - self.logger_lag_ticks:
-                    got = self._events(0.1)
-                    if got and isinstance(got[1], ServiceDone):
-                        msg = got[1]
-                        if msg.source == "logger":
-                            self.logger_done = max(self.logger_done, msg.tick)
-                        elif msg.tick == k:
-                            done.add(msg.source)
-                    if time.monotonic() > deadline:
-                        raise RunAborted(f"tick {k}: no 'done' after {self.tick_timeout_s:.0f} s from "
-                                         f"{sorted(set(sim_services) - done) or ['logger']}")
-                bar.update(1)
+            last_move = time.monotonic()
+            while low < n - 1:
+                self._events(0.1)
+                now_low = min(self.done_through.values())
+                if now_low > low:
+                    bar.update(now_low - low)
+                    low, last_move = now_low, time.monotonic()
+                    until = min(low + 1 + self.window_ticks, n)
+                    if until > self.granted:
+                        self._grant(until)
+                elif time.monotonic() - last_move > self.stall_timeout_s:
+                    culprit = self.plan.graph.blame(self.waiting)
+                    raise RunAborted(f"no progress for {self.stall_timeout_s:.0f} s after tick {low}: "
+                                     f"waiting on {culprit or 'a cycle of services'} "
+                                     f"(blocked: {dict(self.waiting) or 'none reported'})")
             bar.close()
-            deadline = time.monotonic() + self.tick_timeout_s
-            while self.logger_done < n - 1:            # the recording is complete before 'stop'
-                got = self._events(0.1)
-                if got and isinstance(got[1], ServiceDone) and got[1].source == "logger":
-                    self.logger_done = max(self.logger_done, got[1].tick)
-                if time.monotonic() > deadline:
-                    raise RunAborted(f"logger has written only {self.logger_done + 1} of {n} ticks")
+            loop_s = time.monotonic() - t_loop
             self._control(n, "stop", "all ticks done")
             self._wait_exit(30.0)
-            return CoordinatorResult("complete", "", n, time.monotonic() - t0)
+            return CoordinatorResult("complete", "", n, time.monotonic() - t0, loop_s, t_loop - t0)
         except RunAborted as exc:
+            k = max(low + 1, 0)
             log.error("run aborted at tick %d: %s", k, exc)
             self._control(k, "abort", str(exc))
             self._wait_exit(15.0)
             return CoordinatorResult("aborted", str(exc), k, time.monotonic() - t0)
         except KeyboardInterrupt as exc:
-            self._control(k, "abort", f"interrupted ({exc})")
+            self._control(max(low + 1, 0), "abort", f"interrupted ({exc})")
             self._wait_exit(10.0)
             raise
         except BaseException as exc:
-            self._control(k, "abort", f"coordinator stopped: {type(exc).__name__} {exc}")
+            self._control(max(low + 1, 0), "abort", f"coordinator stopped: {type(exc).__name__} {exc}")
             self._wait_exit(10.0)
             raise
 
     def _wait_exit(self, timeout_s: float) -> None:
-        """Give the services time to finish (the logger closes its MCAP) before the router goes."""
+        """Give the services time to finish (the recorder closes its MCAP) before the router goes."""
         deadline = time.monotonic() + timeout_s
         while (self.alive & set(self.planned)) and time.monotonic() < deadline:
             try:

@@ -1,7 +1,7 @@
-"""``python -m thermalsim.services.occupancy``: one ThermalSim service process."""
+"""``python -m thermalsim.services.occupancy --service NAME ...``: one ThermalSim service process."""
 import sys
 
 from thermalsim.runtime.shell import serve
 
 if __name__ == "__main__":
-    sys.exit(serve("occupancy"))
+    sys.exit(serve())

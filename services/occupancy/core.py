@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from thermalsim.occupancy.injector import OccupancyInjector, build_assignment, eligible_actuals
 from thermalsim.occupancy.pool import OccupancyPool, build_default_pool
 from thermalsim.protocols import OccupancyActual, OccupancyDayPlan, OccupancyForecast
-from thermalsim.runtime.core import Outbound, ServiceCore
+from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore
+from thermalsim.runtime.declare import EVERY_TICK, Every, Output, ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
 
 log = logging.getLogger(__name__)
@@ -42,14 +44,24 @@ def scenario_pool(sc: Scenario) -> OccupancyPool:
 
 
 class OccupancyCore(ServiceCore):
-    name = "occupancy"
-    role = "occupancy"
-    subscriptions = ()
+    """A source: no inputs; the coordinator's grant alone paces it."""
 
-    def __init__(self, scenario: Scenario, run_id: str):
-        super().__init__()
+    @classmethod
+    def declare(cls, ctx: ServiceContext) -> ServiceSpec:
+        sc = ctx.scenario
+        return service_spec(ctx.name, "occupancy", description="actual and predicted occupancy per room", outputs=(
+            Output("occupancy/actual", OccupancyActual, EVERY_TICK, phase="release",
+                   description="actual occupancy over [t_k, t_k + 30 s)"),
+            Output("occupancy/forecast", OccupancyForecast, Every(sc.decision_period_ticks), phase="release",
+                   description="predicted occupancy per 10-min interval (with the injected error)"),
+            Output("occupancy/day-plan", OccupancyDayPlan, Every(TICKS_PER_DAY), phase="release",
+                   description="the day's predicted 30-s strings and their sources"),
+        ))
+
+    def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        super().__init__(ctx, spec)
+        scenario = ctx.scenario
         self.sc = scenario
-        self.run_id = run_id
         self.rooms = scenario.rooms
         pool = scenario_pool(scenario)
         n_days = scenario.days + scenario.warmup_days
@@ -70,7 +82,7 @@ class OccupancyCore(ServiceCore):
         self.horizon = scenario.horizon_steps
         self.period = scenario.decision_period_ticks
 
-    def day_plan(self, day: int, hdr: dict) -> OccupancyDayPlan:
+    def day_plan(self, day: int, hdr: dict[str, Any]) -> OccupancyDayPlan:
         picks = {p.room: p for p in self.assignment.picks if p.day == day}
         sl = slice(day * TICKS_PER_DAY, (day + 1) * TICKS_PER_DAY)
         return OccupancyDayPlan(
@@ -83,7 +95,7 @@ class OccupancyCore(ServiceCore):
         )
 
     def release(self, tick: int) -> list[Outbound]:
-        hdr = dict(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name)
+        hdr = self.header(tick)
         actual = self.injector.actual_at(tick)
         out: list[Outbound] = [("occupancy/actual", OccupancyActual(
             **hdr, room_ids=self.rooms, occupied=tuple(int(actual[r]) for r in self.rooms)))]

@@ -1,36 +1,73 @@
-"""Plant core: integrates the rooms and computes AHU power, one 30-s tick at a time.
+"""Plant core: the simulated building, one 30-s tick at a time (thermalsim.physics.plant).
 
-Tick k: ``release(k)`` publishes the state at t_k (plant/rooms); ``step(k)`` waits for the
-tick-k actual occupancy, outdoor temperature, SPOT commands (if SPOT runs) and - on decision
-ticks - the controller's command, then integrates [t_k, t_k+30 s) and publishes what the AHU
-did and its power (plant/ahu). Commands are clipped to the equipment limits and the clip is
-reported (BOPTEST's convention), never silently applied.
+Tick k: ``release(k)`` publishes what the sensors read at t_k (``plant/rooms``: room-air,
+desk and return-air temperatures) and the model's internal state (``plant/state``, for the
+record only); ``step(k)`` waits for the tick-k actual occupancy, outdoor temperature, SPOT
+commands (if SPOT runs) and - on decision ticks - the controller's command, integrates
+[t_k, t_k + 30 s) with ``plant_tick`` and publishes what the AHU did and its power
+(``plant/ahu``). Commands are clipped to the equipment limits and the clip is reported
+(BOPTEST's convention), never silently applied. A controller's command holds for its
+``valid_ticks``.
+
+A BMS adapter in the plant's place declares the same inputs and outputs except
+``plant/state`` (a real building has no model state to report).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from thermalsim.physics.power import ahu_power, mixed_air_temperature
-from thermalsim.physics.thermal import RoomState, euler_stability_limit_s, single_region_step, two_region_step
-from thermalsim.protocols import AhuCommand, AhuState, RoomStates
-from thermalsim.runtime.core import Outbound, ServiceCore
-from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
+from thermalsim.physics.plant import PlantInputs, clip_command, measure, plant_tick
+from thermalsim.physics.thermal import RoomState, euler_stability_limit_s
+from thermalsim.protocols import AhuCommand, AhuState, OccupancyActual, PlantState, RoomStates, SpotCommand, WeatherActual
+from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
+from thermalsim.runtime.declare import EVERY_TICK, Every, Input, Output, ServiceSpec, service_spec
+from thermalsim.scenario import TICK_S, TICKS_PER_DAY
+
+
+def plant_inputs(ctx: ServiceContext) -> tuple[Input, ...]:
+    """What a plant (simulated or real) acts on: shared by every implementation of the role."""
+    sc = ctx.scenario
+    inputs = [
+        Input("occupancy/actual", OccupancyActual, EVERY_TICK, description="occupant heat O over the tick"),
+        Input("weather/actual", WeatherActual, EVERY_TICK, description="outdoor temperature over the tick"),
+        Input("control/ahu", AhuCommand, Every(sc.decision_period_ticks),
+              description="u, r and flows, held for valid_ticks"),
+    ]
+    if sc.spot_enabled:
+        inputs += [Input(f"spot/{r}/command", SpotCommand, EVERY_TICK, description="heater duty over the tick")
+                   for r in sc.rooms]
+    return tuple(inputs)
+
+
+def plant_outputs() -> tuple[Output, ...]:
+    """The measurements and AHU report every plant publishes."""
+    return (
+        Output("plant/rooms", RoomStates, EVERY_TICK, phase="release",
+               description="sensor readings at t_k (depend on ticks < k only: the cycle break)"),
+        Output("plant/ahu", AhuState, EVERY_TICK, phase="step", description="what the AHU did over the tick, power"),
+    )
 
 
 class PlantCore(ServiceCore):
-    name = "plant"
-    role = "plant"
+    """The simulated building (see the module docstring)."""
 
-    def __init__(self, scenario: Scenario, run_id: str):
-        super().__init__()
-        self.sc = scenario
-        self.run_id = run_id
-        b = scenario.building
+    @classmethod
+    def declare(cls, ctx: ServiceContext) -> ServiceSpec:
+        return service_spec(ctx.name, "plant", inputs=plant_inputs(ctx), description="simulated building", outputs=(
+            *plant_outputs(),
+            Output("plant/state", PlantState, EVERY_TICK, phase="release",
+                   description="model state at t_k (T_base, Delta): recorded, read by no controller"),
+        ))
+
+    def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        super().__init__(ctx, spec)
+        sc = ctx.scenario
+        self.sc = sc
+        b = sc.building
         self.building = b
         self.params = b.stacked_params()
         self.ahu_params = b.ahu_params
         self.rooms = b.room_ids
-        self.subscriptions = ("occupancy/actual", "weather/actual", "control/ahu", "spot/*/command")
         max_room_flow = max(z.max_flow_m3_s for z in b.zones)
         limit = euler_stability_limit_s(b.ahu_params, max_room_flow)
         if TICK_S > limit:
@@ -38,95 +75,53 @@ class PlantCore(ServiceCore):
         self.state = self._initial_state()
         self.command: AhuCommand | None = None
         self.command_until = -1
+        self.spot_topics = tuple(f"spot/{r}/command" for r in self.rooms) if sc.spot_enabled else ()
+        self.no_heater = np.zeros(len(self.rooms))
 
     def _initial_state(self) -> RoomState:
         return RoomState.uniform(len(self.rooms), self.sc.initial_temp_c)
-
-    # -- protocol ------------------------------------------------------------------------------
-    def required(self, tick: int) -> list[str]:
-        req = ["occupancy/actual", "weather/actual"]
-        if tick % self.sc.decision_period_ticks == 0:
-            req.append("control/ahu")
-        if self.sc.spot_enabled:
-            req.extend(f"spot/{r}/command" for r in self.rooms)
-        return req
 
     def release(self, tick: int) -> list[Outbound]:
         if self.sc.reset_daily and tick > 0 and tick % TICKS_PER_DAY == 0:
             # each simulated day starts at 00:00 with every region at the initial temperature
             self.state = self._initial_state()
         s = self.state
-        msg = RoomStates(
-            run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name, room_ids=self.rooms,
-            t_oc_c=tuple(map(float, s.t_oc_c)), t_un_c=tuple(map(float, s.t_un_c)),
-            t_base_c=tuple(map(float, s.t_base_c)), delta_k=tuple(map(float, s.delta_k)),
-            t_return_c=float(np.mean(s.t_un_c)), model=self.sc.plant_model,
-        )
-        return [("plant/rooms", msg)]
+        seen = measure(s)
+        hdr = self.header(tick)
+        return [
+            ("plant/rooms", RoomStates(**hdr, room_ids=self.rooms, t_oc_c=tuple(seen.t_desk_c.tolist()),
+                                       t_un_c=tuple(seen.t_room_c.tolist()), t_return_c=seen.t_return_c)),
+            ("plant/state", PlantState(**hdr, room_ids=self.rooms, t_base_c=tuple(s.t_base_c.tolist()),
+                                       delta_k=tuple(s.delta_k.tolist()), model=self.sc.plant_model)),
+        ]
 
-    def _clip(self, cmd: AhuCommand) -> tuple[float, float, np.ndarray, list[str]]:
-        b = self.building
-        notes: list[str] = []
-        u = cmd.supply_temp_c
-        if not b.ahu.supply_temp_min_c <= u <= b.ahu.supply_temp_max_c:
-            notes.append(f"supply_temp_c {u:.3f}->[{b.ahu.supply_temp_min_c},{b.ahu.supply_temp_max_c}]")
-            u = float(np.clip(u, b.ahu.supply_temp_min_c, b.ahu.supply_temp_max_c))
-        r = cmd.recirc_fraction
-        if not b.ahu.recirc_min <= r <= b.ahu.recirc_max:
-            notes.append(f"recirc_fraction {r:.3f}->[{b.ahu.recirc_min},{b.ahu.recirc_max}]")
-            r = float(np.clip(r, b.ahu.recirc_min, b.ahu.recirc_max))
-        if tuple(cmd.room_ids) != self.rooms:
-            raise ValueError(f"control/ahu room_ids {cmd.room_ids} do not match the building {self.rooms}")
-        flows = np.array(cmd.room_flow_m3_s, dtype=float)
-        for z in b.zones:
-            idx = [self.rooms.index(rid) for rid in z.room_ids]
-            zone_total = flows[idx].sum()
-            if zone_total > z.max_flow_m3_s + 1e-9:
-                notes.append(f"zone {z.id} flow {zone_total:.3f}->{z.max_flow_m3_s}")
-                flows[idx] *= z.max_flow_m3_s / zone_total
-            if z.damper == "equal-split" and np.ptp(flows[idx]) > 1e-12:
-                notes.append(f"zone {z.id} equal split")
-                flows[idx] = flows[idx].mean()
-        return u, r, flows, notes
-
-    def step(self, tick: int) -> list[Outbound]:
-        occ_msg = self.inbox.get("occupancy/actual", tick)
-        if tuple(occ_msg.room_ids) != self.rooms:
+    def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
+        occ_msg = inputs.get("occupancy/actual")
+        if occ_msg.room_ids != self.rooms:
             raise ValueError(f"occupancy/actual room_ids {occ_msg.room_ids} do not match the building {self.rooms}")
-        occupied = np.array(occ_msg.occupied, dtype=float)
-        t_out = self.inbox.get("weather/actual", tick).t_out_c
         if tick % self.sc.decision_period_ticks == 0:
-            self.command = self.inbox.get("control/ahu", tick)
-            self.command_until = tick + self.command.valid_ticks
+            cmd = inputs.get("control/ahu")
+            if cmd.room_ids != self.rooms:
+                raise ValueError(f"control/ahu room_ids {cmd.room_ids} do not match the building {self.rooms}")
+            self.command = cmd
+            self.command_until = tick + cmd.valid_ticks
         if self.command is None or tick >= self.command_until:
             raise RuntimeError(f"tick {tick}: no valid controller command (last valid until {self.command_until})")
-        u, r, flows, clipped = self._clip(self.command)
-        if self.sc.spot_enabled:
-            spots = [self.inbox.get(f"spot/{rid}/command", tick) for rid in self.rooms]
-            heater = np.array([s.heater_duty for s in spots], dtype=float)
-        else:
-            heater = np.zeros(len(self.rooms))
-        s = self.state
-        t_return = float(np.mean(s.t_un_c))
-        if self.sc.plant_model == "single-region":
-            t_next = single_region_step(s.t_base_c, supply_temp_c=u, room_flow_m3_s=flows, t_out_c=t_out,
-                                        occupied=occupied, tau_s=TICK_S, params=self.params)
-            new_state = RoomState(t_base_c=t_next, delta_k=np.zeros_like(t_next), t_un_c=t_next.copy())
-        else:
-            form = "literal" if self.sc.plant_model == "two-region-literal" else "conserving"
-            new_state = two_region_step(s, supply_temp_c=u, room_flow_m3_s=flows, t_out_c=t_out, occupied=occupied,
-                                        heater_duty=heater, tau_s=TICK_S, params=self.params, form=form)
-        total_flow = float(flows.sum())
-        t_mx = float(mixed_air_temperature(t_return, t_out, r))
-        p = ahu_power(total_flow_m3_s=total_flow, supply_temp_c=u, t_mixed_c=t_mx,
-                      heater_duty_sum=0.0, params=self.ahu_params)
-        spot_kw = float(np.sum(self.params.q_he_kw * heater))
-        self.state = new_state
-        msg = AhuState(
-            run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-            supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=tuple(map(float, flows)),
-            total_flow_m3_s=total_flow, t_out_c=float(t_out), t_mixed_c=t_mx, t_coil_c=p.t_coil_c,
-            heating_kw=p.heating_kw, cooling_kw=p.cooling_kw, fan_kw=p.fan_kw, spot_heater_kw=spot_kw,
-            power_kw=p.heating_kw + p.cooling_kw + p.fan_kw + spot_kw, clipped="; ".join(clipped),
-        )
-        return [("plant/ahu", msg)]
+        u, r, flows, clipped = clip_command(self.building, self.command.supply_temp_c, self.command.recirc_fraction,
+                                            np.asarray(self.command.room_flow_m3_s, dtype=float))
+        heater = (np.array([inputs.get(t).heater_duty for t in self.spot_topics]) if self.spot_topics
+                  else self.no_heater)
+        t_out = inputs.get("weather/actual").t_out_c
+        result = plant_tick(self.state, PlantInputs(supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flows,
+                                                    t_out_c=t_out, occupied=np.asarray(occ_msg.occupied, dtype=float),
+                                                    heater_duty=heater),
+                            model=self.sc.plant_model, tau_s=TICK_S, room_params=self.params,
+                            ahu_params=self.ahu_params)
+        self.state = result.state
+        p = result.power
+        return [("plant/ahu", AhuState(
+            **self.header(tick), supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=tuple(flows.tolist()),
+            total_flow_m3_s=result.total_flow_m3_s, t_out_c=float(t_out), t_mixed_c=p.t_mixed_c, t_coil_c=p.t_coil_c,
+            heating_kw=p.heating_kw, cooling_kw=p.cooling_kw, fan_kw=p.fan_kw, spot_heater_kw=p.spot_heater_kw,
+            power_kw=p.total_kw, clipped="; ".join(clipped),
+        ))]

@@ -1,7 +1,7 @@
-"""``python -m thermalsim.services.spot --service spot-<room>``: one room's SPOT agent process."""
+"""``python -m thermalsim.services.spot --service NAME ...``: one ThermalSim service process."""
 import sys
 
 from thermalsim.runtime.shell import serve
 
 if __name__ == "__main__":
-    sys.exit(serve("spot"))
+    sys.exit(serve())

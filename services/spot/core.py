@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 
 from thermalsim.physics.comfort import FAN_MAX_USEFUL_M_S, P1, fan_speed_for_effect, linear_pmv
-from thermalsim.protocols import SpotCommand
-from thermalsim.runtime.core import Outbound, ServiceCore
-from thermalsim.scenario import TICK_S, Scenario
+from thermalsim.protocols import OccupancyActual, RoomStates, SpotCommand
+from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
+from thermalsim.runtime.declare import EVERY_TICK, Input, Output, ServiceSpec, service_spec
 
 SPOT_MARGIN_K = 0.25
 HEATER_GAIN_PER_K = 3.0
@@ -44,28 +44,36 @@ def heater_duty(t_oc_c: float, t_un_c: float, t_low_c: float, *, alpha_in_kw_k: 
 
 
 class SpotCore(ServiceCore):
-    role = "spot"
+    """One room's SPOT agent (see the module docstring); one service per room."""
 
-    def __init__(self, scenario: Scenario, run_id: str, room_id: str):
-        super().__init__()
-        if room_id not in scenario.rooms:
-            raise ValueError(f"room {room_id!r} is not in building {scenario.building.name} ({scenario.rooms})")
-        self.sc = scenario
-        self.run_id = run_id
-        self.room_id = room_id
-        self.index = scenario.rooms.index(room_id)
-        self.name = f"spot-{room_id}"
+    @classmethod
+    def declare(cls, ctx: ServiceContext) -> ServiceSpec:
+        room = ctx.room
+        if room is None or room not in ctx.scenario.rooms:
+            raise ValueError(f"{ctx.name}: room {room!r} is not in building {ctx.scenario.building.name} "
+                             f"({ctx.scenario.rooms}); a SPOT row needs for_each = \"room\"")
+        return service_spec(ctx.name, "spot", description=f"SPOT agent of {room}", inputs=(
+            Input("plant/rooms", RoomStates, EVERY_TICK, description="the room's desk and air temperature at t_k"),
+            Input("occupancy/actual", OccupancyActual, EVERY_TICK, description="is the occupant there (tick k)"),
+        ), outputs=(
+            Output(f"spot/{room}/command", SpotCommand, EVERY_TICK, phase="step",
+                   description="fan speed and heater duty over the tick"),
+        ))
+
+    def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        super().__init__(ctx, spec)
+        scenario = ctx.scenario
+        assert ctx.room is not None          # checked by declare
+        self.room_id = ctx.room
+        self.index = scenario.rooms.index(self.room_id)
+        self.topic = f"spot/{self.room_id}/command"
         self.params = scenario.building.room_params[self.index]
         self.band = scenario.comfort_band
         self.mode = scenario.spot_mode
-        self.subscriptions = ("plant/rooms", "occupancy/actual")
 
-    def required(self, tick: int) -> list[str]:
-        return ["plant/rooms", "occupancy/actual"]
-
-    def step(self, tick: int) -> list[Outbound]:
-        rooms = self.inbox.get("plant/rooms", tick)
-        occ = self.inbox.get("occupancy/actual", tick)
+    def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
+        rooms = inputs.get("plant/rooms")
+        occ = inputs.get("occupancy/actual")
         i = self.index
         occupied = bool(occ.occupied[i])
         fan, duty, mode = 0.0, 0.0, "off"
@@ -77,6 +85,5 @@ class SpotCore(ServiceCore):
             duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self.band.t_low_c, alpha_in_kw_k=p.alpha_in_kw_k,
                                q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw)
             mode = "heater" if duty > 0 else "off"
-        msg = SpotCommand(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-                          room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
-        return [(f"spot/{self.room_id}/command", msg)]
+        msg = SpotCommand(**self.header(tick), room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
+        return [(self.topic, msg)]

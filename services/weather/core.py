@@ -12,21 +12,30 @@ from __future__ import annotations
 import numpy as np
 
 from thermalsim.protocols import WeatherActual, WeatherForecast
-from thermalsim.runtime.core import Outbound, ServiceCore
-from thermalsim.scenario import TICK_S, Scenario
+from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore
+from thermalsim.runtime.declare import EVERY_TICK, Every, Output, ServiceSpec, service_spec
+from thermalsim.scenario import TICK_S
 from thermalsim.weather import bundled_weather, forecast_means, temperature_at_ticks
 from thermalsim.weather.forecast_error import apply_forecast_error, forecast_error_rng
 
 
 class WeatherCore(ServiceCore):
-    name = "weather"
-    role = "weather"
-    subscriptions = ()
+    """A source: no inputs; the coordinator's grant alone paces it."""
 
-    def __init__(self, scenario: Scenario, run_id: str):
-        super().__init__()
+    @classmethod
+    def declare(cls, ctx: ServiceContext) -> ServiceSpec:
+        sc = ctx.scenario
+        return service_spec(ctx.name, "weather", description="outdoor temperature and its forecast", outputs=(
+            Output("weather/actual", WeatherActual, EVERY_TICK, phase="release",
+                   description="outdoor temperature over [t_k, t_k + 30 s)"),
+            Output("weather/forecast", WeatherForecast, Every(sc.decision_period_ticks), phase="release",
+                   description="10-min means over the controller's horizon"),
+        ))
+
+    def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        super().__init__(ctx, spec)
+        scenario = ctx.scenario
         self.sc = scenario
-        self.run_id = run_id
         self.weather = bundled_weather(scenario.weather_source)
         self.step_s = scenario.decision_period_ticks * TICK_S      # forecast interval = decision period
         horizon_s = scenario.horizon_steps * self.step_s
@@ -51,7 +60,7 @@ class WeatherCore(ServiceCore):
         return values
 
     def release(self, tick: int) -> list[Outbound]:
-        hdr = dict(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name)
+        hdr = self.header(tick)
         out: list[Outbound] = [("weather/actual", WeatherActual(**hdr, t_out_c=float(self.actual_c[tick])))]
         if tick % self.sc.decision_period_ticks == 0:
             out.append(("weather/forecast", WeatherForecast(

@@ -5,7 +5,14 @@ and asked for a ``Decision`` at every decision tick (every 10 min by default) wi
 ``Observation``. The controller service (services/controller) turns observations from the bus
 into ``Observation`` objects and decisions into ``AhuCommand`` messages; controllers never
 touch the bus. Two-timescale rule (paper §3.3): the supply temperature u may change only on
-the hour; flows every decision. The service enforces it (``hold_supply_temp``).
+the hour; flows every decision. The controller service enforces it, once, for every
+controller (``hold_supply_temp``).
+
+Measurements vs model state: ``t_oc_c`` and ``t_un_c`` are what the building's sensors read;
+``t_base_c`` and ``delta_k`` are the two-region model's state as the controller service
+*estimates* it from measurements only (thermalsim.control.estimator), never the plant's own.
+A controller declares what it reads (``consumes`` in thermalsim.control.registry); fields it
+does not consume are NaN (room arrays) or empty (forecasts).
 """
 from __future__ import annotations
 
@@ -46,10 +53,10 @@ class Observation:
     tick: int
     sim_time_s: int
     local_time: dt.datetime
-    t_oc_c: np.ndarray                   # (n_rooms,) measured occupied-region temperature at t_k
-    t_un_c: np.ndarray                   # (n_rooms,) measured unoccupied-region temperature at t_k
-    t_base_c: np.ndarray                 # (n_rooms,) plant state (equals t_un_c except literal form)
-    delta_k: np.ndarray                  # (n_rooms,) occupied-region offset at t_k
+    t_oc_c: np.ndarray                   # (n_rooms,) measured occupied-zone (desk) temperature at t_k [degC]
+    t_un_c: np.ndarray                   # (n_rooms,) measured room-air (unoccupied-region) temperature at t_k [degC]
+    t_base_c: np.ndarray                 # (n_rooms,) ESTIMATED model state T_base at t_k [degC] (estimator)
+    delta_k: np.ndarray                  # (n_rooms,) ESTIMATED occupied-region offset Delta at t_k [K]
     occupied_now: np.ndarray             # (n_rooms,) measured (actual) occupancy over tick k
     occupied_recent: np.ndarray          # (n_rooms,) 1 if measured occupied at any tick of the last period
     t_out_now_c: float                   # outdoor temperature over tick k
@@ -82,6 +89,18 @@ class Controller(Protocol):
 
     def decide(self, obs: Observation) -> Decision:  # pragma: no cover - protocol
         ...
+
+
+def hold_supply_temp(supply_temp_c: float, previous_c: float | None, local_time: dt.datetime) -> tuple[float, bool]:
+    """The two-timescale rule of paper §3.3: u may change only on the hour.
+
+    Returns (the u to apply [degC], whether the controller's u was overridden). The first
+    decision of a run (no ``previous_c``) may set any u.
+    """
+    on_the_hour = local_time.minute == 0 and local_time.second == 0
+    if previous_c is not None and not on_the_hour and abs(supply_temp_c - previous_c) > 1e-9:
+        return previous_c, True
+    return supply_temp_c, False
 
 
 def zone_flows_to_rooms(building: Building, zone_flow_m3_s: np.ndarray) -> np.ndarray:

@@ -2,7 +2,7 @@
 
 PMV = P1 * T_oc - P2 * v_a + P3 * v_a^2 - P4, with T_oc the occupied-region temperature [degC]
 and v_a the air speed at the occupant produced by the SPOT fan [m/s]. Coefficients from the
-original ThermalSim configuration (DESIGN.md §2). The occupant's requirement is a temperature
+original ThermalSim configuration (docs/physics.md). The occupant's requirement is a temperature
 band in still air, turned into PMV bounds with the same formula at v_a = 0.
 """
 from __future__ import annotations

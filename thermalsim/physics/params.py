@@ -5,7 +5,7 @@ References
 [1] M. Jain, R. K. Kalaimani, S. Keshav, C. Rosenberg, "Using personal environmental comfort
     systems to mitigate the impact of occupancy prediction errors on HVAC performance",
     Energy Informatics 1:60 (2018). Tables 2 and 3.
-[2] The original ThermalSim configuration (as quoted in DESIGN.md §2).
+[2] The original ThermalSim configuration (values listed in docs/physics.md).
 """
 from __future__ import annotations
 
@@ -82,7 +82,7 @@ PARAMETER_SOURCES: dict[str, str] = {
     "q_ap_kw": "paper Table 2",
     "q_oc_kw": "paper Table 2",
     "q_he_kw": "paper Table 3",
-    "eta_heating": "original ThermalSim configuration (DESIGN.md §2)",
-    "eta_cooling": "original ThermalSim configuration (DESIGN.md §2)",
-    "k_fan_kw_s2_m6": "original ThermalSim configuration (DESIGN.md §2)",
+    "eta_heating": "original ThermalSim configuration (docs/physics.md)",
+    "eta_cooling": "original ThermalSim configuration (docs/physics.md)",
+    "k_fan_kw_s2_m6": "original ThermalSim configuration (docs/physics.md)",
 }

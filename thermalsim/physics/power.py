@@ -5,8 +5,8 @@ P = rho sigma V (u - T_cu)/eta_h + rho sigma V (T_mx - T_cu)/eta_c + k_f V^2 + Q
 with V the total supply flow [m^3/s], u the supply temperature [degC], T_mx the mixed-air
 temperature r T_return + (1 - r) T_ex, and T_cu = min(u, T_mx) the cooling-coil leaving
 temperature (the cheapest admissible choice: the air is either only heated from T_mx to u or
-only cooled from T_mx to u). The paper prints V eta (u - T_cu); DESIGN.md §2 fixes the
-physically consistent form with rho sigma and division by the efficiency. The SPOT fan's power is
+only cooled from T_mx to u). The paper prints V eta (u - T_cu); ThermalSim uses the
+physically consistent form with rho sigma and division by the efficiency (docs/physics.md). The SPOT fan's power is
 negligible and not counted ([1] §3.4).
 """
 from __future__ import annotations
@@ -42,18 +42,24 @@ class AhuPower:
 
 
 def ahu_power(
-    *, total_flow_m3_s: float, supply_temp_c: float, t_mixed_c: float, heater_duty_sum: float,
-    params: PhysicalParams,
+    *, total_flow_m3_s: float, supply_temp_c: float, t_mixed_c: float, heater_duty_sum: ArrayLike,
+    params: PhysicalParams, q_he_kw: ArrayLike | None = None,
 ) -> AhuPower:
-    """AHU (+ SPOT heater) power of one step, Eq. 8 in [1] (Eq. 2 when heater_duty_sum = 0)."""
+    """AHU (+ SPOT heater) power of one step, Eq. 8 in [1] (Eq. 2 when no heater runs).
+
+    ``heater_duty_sum`` is the sum of the SPOT heater duties S_he [-], or the duty of each room
+    (an array); the heater term is Q_he * sum(S_he) with Q_he = ``q_he_kw`` [kW] (one value or
+    one per room, for buildings whose rooms override it) or ``params.q_he_kw``.
+    """
     v = float(total_flow_m3_s)
     t_cu = min(float(supply_temp_c), float(t_mixed_c))
     g = params.rho_sigma_kj_m3_k * v
+    q_he = params.q_he_kw if q_he_kw is None else q_he_kw
     return AhuPower(
         heating_kw=g * (supply_temp_c - t_cu) / params.eta_heating,
         cooling_kw=g * (t_mixed_c - t_cu) / params.eta_cooling,
         fan_kw=params.k_fan_kw_s2_m6 * v * v,
-        spot_heater_kw=params.q_he_kw * float(heater_duty_sum),
+        spot_heater_kw=float(np.sum(np.asarray(q_he, dtype=float) * np.asarray(heater_duty_sum, dtype=float))),
         t_mixed_c=float(t_mixed_c),
         t_coil_c=t_cu,
     )

@@ -1,7 +1,7 @@
 """The bus: a thin wrapper over a Zenoh session delivering everything into one queue.
 
 Services run a single-threaded loop over ``ZenohBus.recv``; Zenoh callbacks only enqueue.
-Facts designed around (DESIGN.md §1, measured with zenoh 1.10): publish with
+Facts designed around (measured with zenoh 1.10, docs/architecture.md): publish with
 CongestionControl.BLOCK (the default DROP can lose messages under load); the coordinator
 runs a router-mode session on a loopback port and every service is a client of it, with
 multicast scouting off (peers on a hub do not hear each other without gossip); a session is
@@ -96,7 +96,8 @@ class ZenohBus:
     def declare_alive(self, key: str) -> None:
         self._tokens.append(self._session.liveliness().declare_token(key))
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def declare_publisher(self, key: str) -> Any:
+        """Declare (once) a reliable, blocking publisher on ``key``."""
         z = self._zenoh
         with self._lock:
             pub = self._pubs.get(key)
@@ -105,6 +106,12 @@ class ZenohBus:
                     key, congestion_control=z.CongestionControl.BLOCK, reliability=z.Reliability.RELIABLE
                 )
                 self._pubs[key] = pub
+        return pub
+
+    def publish(self, key: str, payload: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self.declare_publisher(key)
         pub.put(payload)
 
     def close(self) -> None:

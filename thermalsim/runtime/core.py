@@ -1,108 +1,128 @@
-"""The service framework: pure service cores and the rules that make runs deterministic.
+"""The service framework: pure service cores behind a declaration.
 
-A service core never touches the bus. Per tick k the runtime calls
+A service core never touches the bus. It declares what it reads and publishes
+(``declare``, see thermalsim.runtime.declare) and, per tick k, the runtime calls
 
-1. ``release(k)`` as soon as the coordinator releases tick k: outputs that need no tick-k
-   input (weather, occupancy, the plant's state at t_k);
-2. ``step(k)`` once every key in ``required(k)`` holds a message stamped tick k in the inbox:
-   outputs that depend on tick-k inputs (SPOT, controller, the plant's integration).
+1. ``release(k)``: outputs computed from the core's own state, before any tick-k input
+   (the plant's state at t_k); a core sees no input here, so a release output cannot depend
+   on the same tick;
+2. ``step(k, inputs)`` once every input the declaration requires at tick k is in:
+   ``inputs.get(topic)`` returns the tick-k message, ``inputs.get(topic, lag=1)`` the
+   tick-(k-1) one; asking for anything undeclared is an error.
 
-A core may read only messages it has required (``inbox.get(key_suffix, tick)``); so what it
-computes never depends on arrival order, and the same core gives the same outputs in one
-process or many. See docs/causality.md.
+What a core computes therefore never depends on arrival order, and the same core gives the
+same outputs in one process or many (docs/causality.md).
 """
 from __future__ import annotations
 
-import logging
-from dataclasses import dataclass, field
-from typing import Any, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping, TypeVar
 
-log = logging.getLogger(__name__)
+if TYPE_CHECKING:
+    from thermalsim.runtime.declare import ServiceSpec
+    from thermalsim.scenario import Scenario
 
 Outbound = tuple[str, Any]      # (topic suffix, message object)
+C = TypeVar("C", bound="ServiceCore")
 
 
-class InboxError(ValueError):
-    pass
+class InputError(KeyError):
+    """A core asked for an input it did not declare, or one that is not in for this tick."""
 
 
-@dataclass
-class Inbox:
-    """Messages received by one service, keyed by (topic suffix, tick). First one wins."""
+@dataclass(frozen=True)
+class ServiceContext:
+    """What a service is built from: the scenario, the run, and its row of the services table."""
 
-    _store: dict[tuple[str, int], Any] = field(default_factory=dict)
+    scenario: "Scenario"
+    run_id: str
+    name: str                        # the service's name in this run, e.g. "spot-room1"
+    room: str | None = None          # the room of a per-room row (``for_each = "room"``)
+    out_path: Path | None = None     # where a recorder writes
+    options: Mapping[str, Any] | None = None   # the row's ``options`` table
+    services: tuple[str, ...] = ()   # every service of the run (the services table, expanded)
 
-    def put(self, suffix: str, msg: Any) -> None:
-        key = (suffix, int(msg.tick))
-        if key in self._store:
-            raise InboxError(f"duplicate message on '{suffix}' for tick {msg.tick}")
-        self._store[key] = msg
 
-    def has(self, suffix: str, tick: int) -> bool:
-        return (suffix, tick) in self._store
+class TickInputs:
+    """The inputs of one step: the declared messages of tick k (or k - lag), nothing else.
+    A recorder also finds every message of the tick, with its bytes, in ``records``."""
 
-    def get(self, suffix: str, tick: int) -> Any:
+    __slots__ = ("tick", "_by_tick", "_allowed", "records")
+
+    def __init__(self, tick: int, by_tick: Mapping[int, Mapping[str, Any]], allowed: frozenset[tuple[str, int]],
+                 records: list[tuple[str, type, bytes, int]] | None = None):
+        self.tick = tick
+        self._by_tick = by_tick
+        self._allowed = allowed
+        self.records = records if records is not None else []
+
+    def get(self, topic: str, lag: int = 0) -> Any:
+        if (topic, lag) not in self._allowed:
+            raise InputError(f"input {topic!r} (lag {lag}) is not declared")
         try:
-            return self._store[(suffix, tick)]
+            return self._by_tick[self.tick - lag][topic]
         except KeyError:
-            raise KeyError(f"no message on '{suffix}' for tick {tick}") from None
+            raise InputError(f"no message on {topic!r} for tick {self.tick - lag}") from None
 
-    def missing(self, keys: Iterable[str], tick: int) -> list[str]:
-        return [k for k in keys if (k, tick) not in self._store]
-
-    def drop_before(self, tick: int) -> None:
-        """Forget messages older than ``tick`` (bounded memory on long runs)."""
-        for key in [k for k in self._store if k[1] < tick]:
-            del self._store[key]
+    def has(self, topic: str, lag: int = 0) -> bool:
+        if (topic, lag) not in self._allowed:
+            return False
+        bucket = self._by_tick.get(self.tick - lag)
+        return bucket is not None and topic in bucket
 
 
 class ServiceCore:
-    """Base class of every service core. Subclasses set ``name``, ``role`` and ``subscriptions``."""
+    """Base class of every service core (see the module docstring).
 
-    name: str = "service"
-    role: str = "service"
-    #: topic suffixes (wildcards allowed: '*' one segment, '**' the rest) this core receives
-    subscriptions: tuple[str, ...] = ()
-    #: how many ticks of history ``step`` may look back at (for Inbox pruning)
-    history_ticks: int = 2
+    Subclasses implement ``declare`` (a class method: the coordinator and the launcher build
+    every declaration without building any core) and ``release`` / ``step``.
+    """
 
-    def __init__(self) -> None:
-        self.inbox = Inbox()
+    #: whether ``step`` receives the raw bytes of every message (a recorder)
+    wants_bytes: ClassVar[bool] = False
 
-    def required(self, tick: int) -> list[str]:
-        """Topic suffixes that must hold a tick-``tick`` message before ``step(tick)``."""
-        return []
+    def __init__(self, ctx: ServiceContext, spec: "ServiceSpec"):
+        self.ctx = ctx
+        self.spec = spec
+        self.name = ctx.name
+        self.run_id = ctx.run_id
+
+    @classmethod
+    def declare(cls, ctx: ServiceContext) -> "ServiceSpec":  # pragma: no cover - interface
+        raise NotImplementedError
+
+    @classmethod
+    def for_scenario(cls: type[C], scenario: "Scenario", run_id: str, name: str | None = None, *,
+                     room: str | None = None, out_path: Path | None = None) -> C:
+        """A core outside any run (tests, tools): its context and declaration from the scenario."""
+        ctx = ServiceContext(scenario=scenario, run_id=run_id, name=name or cls.__name__.removesuffix("Core").lower(),
+                             room=room, out_path=out_path)
+        return cls(ctx, cls.declare(ctx))
 
     def release(self, tick: int) -> list[Outbound]:
         return []
 
-    def step(self, tick: int) -> list[Outbound]:
+    def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         return []
 
-    def finish(self) -> None:
-        """Called once after the last tick (or on abort)."""
+    def finish(self, status: str, reason: str = "") -> None:
+        """Called once after the last tick, or on abort / interrupt (``status``)."""
 
-    def accept(self, suffix: str, msg: Any) -> None:
-        self.inbox.put(suffix, msg)
-
-    def ready(self, tick: int) -> bool:
-        return not self.inbox.missing(self.required(tick), tick)
-
-    def after_tick(self, tick: int) -> None:
-        self.inbox.drop_before(tick - self.history_ticks)
+    def header(self, tick: int) -> dict[str, Any]:
+        """The message header of this service at ``tick`` (run id, tick, simulated time, source)."""
+        from thermalsim.scenario import TICK_S
+        return {"run_id": self.run_id, "tick": tick, "sim_time_s": tick * TICK_S, "source": self.name}
 
 
-def suffix_matches(pattern: str, suffix: str) -> bool:
-    """Zenoh-style matching of a key suffix: '*' = one segment, '**' = any number."""
-    pp, ss = pattern.split("/"), suffix.split("/")
+class RecorderCore(ServiceCore):
+    """A core that records the run (``records_all`` in its declaration): ``step(k, inputs)``
+    finds every message of tick k, with its bytes, in ``inputs.records``."""
 
-    def rec(i: int, j: int) -> bool:
-        if i == len(pp):
-            return j == len(ss)
-        if pp[i] == "**":
-            return any(rec(i + 1, jj) for jj in range(j, len(ss) + 1))
-        if j == len(ss):
-            return False
-        return (pp[i] == "*" or pp[i] == ss[j]) and rec(i + 1, j + 1)
+    wants_bytes = True
+    #: where the recording ended up (set by ``finish``)
+    result_path: Path | None = None
 
-    return rec(0, 0)
+    def write_records(self, records: list[tuple[str, type, bytes, int]]) -> None:  # pragma: no cover
+        """Write records left over when the run ends early (called before ``finish``)."""
+        raise NotImplementedError

@@ -1,25 +1,34 @@
-"""In-process mode: the same cores and the same encoded messages, in one thread.
+"""In-process mode: the same cores, the same declarations and the same stepping rule, in one
+thread, without a bus.
 
-Each published message is encoded once and decoded by every subscriber, exactly as over
-Zenoh; a tick proceeds by stepping every core whose required inputs are present, in a fixed
-order, until all have stepped (a round without progress is a deadlock and names what each
-core is waiting for). The result - MCAP bytes and metrics - is identical to a multi-process
-run of the same scenario (tests/test_modes_identical.py).
+Messages are passed as objects; each is validated once, by being encoded once for the
+recorder (which needs its bytes) - nothing is decoded again. Every round steps each service
+as far as its inputs and the window allow (a service never runs more than ``window_ticks``
+ahead of the slowest), in the services table's order; a round without progress is a deadlock
+and names what each service is waiting for. The result - MCAP bytes and metrics - is
+identical to a multi-process run of the same scenario (tests/test_multiprocess.py).
 """
 from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from tqdm import tqdm
 
-from thermalsim.protocols import ServiceDone, Tick, decode, encode, topic_type
-from thermalsim.runtime.core import ServiceCore, suffix_matches
-from thermalsim.runtime.plan import COORDINATOR, make_core, service_names
+from thermalsim.protocols import encode
+from thermalsim.protocols.codec import validate
+from thermalsim.runtime.core import RecorderCore
+from thermalsim.runtime.plan import Plan, build_plan
+from thermalsim.runtime.stepper import Stepper
 from thermalsim.scenario import TICK_S, Scenario
 
 log = logging.getLogger(__name__)
+
+#: how far (ticks) any service may run ahead of the slowest one
+DEFAULT_WINDOW_TICKS = 60
+
+Observer = Callable[[str, Any], None]
 
 
 class DeadlockError(RuntimeError):
@@ -27,73 +36,82 @@ class DeadlockError(RuntimeError):
 
 
 def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
-                  on_tick: Callable[[int], None] | None = None) -> Path:
+                  on_tick: Callable[[int], None] | None = None, observers: Iterable[Observer] = (),
+                  plan: Plan | None = None, window_ticks: int = DEFAULT_WINDOW_TICKS) -> Path:
+    """Run a scenario in this process; returns the recording's path.
+
+    ``on_tick(k)`` is called once tick k is complete (recorded); every ``observers`` callable
+    gets ``(topic_suffix, message)`` for every message of the run, in publication order (use
+    it to accumulate figures while the run streams).
+    """
+    plan = plan or build_plan(sc)
     run_id = sc.run_id
-    names = service_names(sc)
-    cores: dict[str, ServiceCore] = {n: make_core(n, sc, run_id, out_path) for n in names}
-    logger = cores["logger"]
-    others = [n for n in names if n != "logger"]
+    n = sc.n_ticks
+    graph = plan.graph
+    steppers = [Stepper(plan.make_core(name, sc, run_id, out_path if plan.spec(name).records_all else None),
+                        plan.spec(name), n, TICK_S) for name in plan.names]
+    recorders = [st for st in steppers if st.records_all]
+    watchers = tuple(observers)
+    readers: dict[str, list[Stepper]] = {}
+    for topic in graph.outputs:
+        readers[topic] = [st for st in steppers
+                          if (st.records_all and graph.outputs[topic].recorded and st.name != graph.owners[topic])
+                          or (not st.records_all and topic in st.spec.subscriptions())]
+    recorded = {t for t, o in graph.outputs.items() if o.recorded}
 
-    subscribers: dict[str, list[str]] = {}
+    def route(topic: str, msg: Any) -> None:
+        if recorders and topic in recorded:
+            raw: bytes | None = encode(msg)          # validates; the recorder needs the bytes
+        else:
+            validate(msg)
+            raw = None
+        for st in readers[topic]:
+            st.offer(topic, msg, raw)
+        for watch in watchers:
+            watch(topic, msg)
 
-    def route(suffix: str, msg: Any) -> None:
-        raw = encode(msg)
-        cls = topic_type(suffix)
-        names_for = subscribers.get(suffix)
-        if names_for is None:
-            names_for = subscribers[suffix] = [
-                n for n, core in cores.items() if any(suffix_matches(p, suffix) for p in core.subscriptions)]
-        for n in names_for:
-            m = decode(raw, cls)        # every subscriber decodes its own copy, as over Zenoh
-            if n == "logger":
-                logger.accept_raw(suffix, m, raw)  # type: ignore[attr-defined]
-            else:
-                cores[n].accept(suffix, m)
-
+    pace = recorders[0] if recorders else None
     status, reason = "complete", ""
+    bar = tqdm(total=n, desc=f"{sc.name} (in-process)", unit="tick", disable=not progress, mininterval=0.5)
+    reported = 0
     try:
-        bar = tqdm(total=sc.n_ticks, desc=f"{sc.name} (in-process)", unit="tick", disable=not progress,
-                   mininterval=0.5)
-        for k in range(sc.n_ticks):
-            route("clock/tick", Tick(run_id=run_id, tick=k, sim_time_s=k * TICK_S, source=COORDINATOR,
-                                     n_ticks=sc.n_ticks))
-            published = {n: 0 for n in others}
-            for n in others:
-                outs = cores[n].release(k)
-                published[n] += len(outs)
-                for suffix, msg in outs:
-                    route(suffix, msg)
-            pending = list(others)
-            while pending:
-                progressed = False
-                for n in list(pending):
-                    core = cores[n]
-                    if core.ready(k):
-                        outs = core.step(k)
-                        published[n] += len(outs)
-                        for suffix, msg in outs:
-                            route(suffix, msg)
-                        route(f"svc/{n}/done", ServiceDone(run_id=run_id, tick=k, sim_time_s=k * TICK_S, source=n,
-                                                           n_published=published[n]))
-                        core.after_tick(k)
-                        pending.remove(n)
-                        progressed = True
-                if not progressed:
-                    waits = {n: cores[n].inbox.missing(cores[n].required(k), k) for n in pending}
-                    raise DeadlockError(f"tick {k}: no service can step; waiting: {waits}")
-            if not logger.ready(k):
-                raise DeadlockError(f"tick {k}: logger incomplete: {logger.waiting_for(k)}")  # type: ignore[attr-defined]
-            logger.step(k)
-            if on_tick:
-                on_tick(k)
-            bar.update(1)
+        grant = min(window_ticks, n)
+        while True:
+            progressed = False
+            for st in steppers:
+                before = (st.next_tick, st.released)
+                for topic, msg in st.advance(grant):
+                    route(topic, msg)
+                progressed = progressed or (st.next_tick, st.released) != before
+            low = min(st.next_tick for st in steppers)
+            done_through = pace.next_tick if pace is not None else low
+            if done_through > reported:
+                for k in range(reported, done_through):
+                    if on_tick:
+                        on_tick(k)
+                bar.update(done_through - reported)
+                reported = done_through
+            if low >= n:
+                break
+            new_grant = min(low + window_ticks, n)
+            if not progressed and new_grant == grant:
+                waits = {st.name: st.missing() for st in steppers if not st.done}
+                raise DeadlockError(f"tick {low}: no service can step; waiting: {waits}")
+            grant = new_grant
         bar.close()
     except BaseException as exc:
         status, reason = "aborted", f"{type(exc).__name__}: {exc}"
         raise
     finally:
-        for n in others:
-            cores[n].finish()
-        path = logger.finish_recording(status, reason)  # type: ignore[attr-defined]
-        log.info("recording %s (%s)", path, status)
+        for st in steppers:
+            try:
+                st.finish(status, reason)
+            except Exception:
+                log.exception("%s: error while finishing", st.name)
+                if status == "complete":
+                    raise
+    path = next((st.core.result_path for st in recorders if isinstance(st.core, RecorderCore)), None)
+    if path is None:
+        raise RuntimeError("the run has no recorder (no service declares records_all)")
+    log.info("recording %s (%s)", path, status)
     return path

@@ -1,35 +1,48 @@
 """The process shell every service runs: one Zenoh client session, one loop.
 
-Start-up handshake: declare subscriptions, then the liveliness token; wait until the tokens
-of every planned service and of the coordinator are visible (so every subscription this
-service publishes to has reached the router), then publish ``ServiceReady``. The loop then
-reacts to ticks and messages; malformed messages are rejected with an ErrorReport and the
-service keeps running. SIGTERM/SIGINT stop it cleanly (the session is closed; the logger
-finishes its MCAP as 'interrupted').
+``python -m <module> --service NAME ...`` loads the scenario, expands the services table,
+checks the connection graph, builds the core of row NAME and its ``Stepper``, and then:
+
+* start-up: declares the subscriptions derived from the declaration, then its liveliness
+  token; waits until the tokens of every service of the run and of the coordinator are
+  visible (so every subscription this service publishes to has reached the router), then
+  publishes ``ServiceReady`` with the digest of the declarations it built;
+* loop: each received message is decoded and validated once, checked for its run, its
+  simulated time and its owner (the service that declares the topic), and offered to the
+  stepper; the stepper then runs every tick whose inputs are in, up to the coordinator's
+  grant, and what the core publishes goes out at once. Every ``PROGRESS_EVERY_TICKS`` ticks
+  (and while blocked) the service reports its progress to the coordinator.
+
+Malformed messages are rejected with an ErrorReport and the service keeps running.
+SIGTERM/SIGINT stop it cleanly (the session is closed; a recorder finishes its MCAP as
+'interrupted'). Exit codes: thermalsim.exitcodes.
 """
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
-from thermalsim.protocols import (
-    ErrorReport, ProtocolError, RunControl, ServiceDone, ServiceReady, Tick, Topics, decode, encode, topic_type,
-)
+from thermalsim.exitcodes import ExitCode
+from thermalsim.protocols import ErrorReport, Grant, Progress, ProtocolError, RunControl, ServiceReady, Topics, decode
+from thermalsim.protocols import encode
 from thermalsim.protocols.messages import PROTOCOL_VERSION
+from thermalsim.protocols.topics import topic_type
 from thermalsim.runtime.bus import ZenohBus
-from thermalsim.runtime.core import InboxError, ServiceCore
-from thermalsim.runtime.plan import COORDINATOR, make_core, service_names
+from thermalsim.runtime.declare import COORDINATOR
+from thermalsim.runtime.plan import Plan, build_plan
+from thermalsim.runtime.stepper import Rejected, Stepper
 from thermalsim.scenario import TICK_S, load_scenario
 
 log = logging.getLogger("thermalsim.shell")
 
-EXIT_OK, EXIT_ERROR, EXIT_PEER_LOST, EXIT_INTERRUPTED = 0, 2, 3, 130
+#: a service reports its progress every this many completed ticks (and at the last one)
+PROGRESS_EVERY_TICKS = 10
+#: a blocked service reports what it waits for after this long, and again this often [s]
+BLOCKED_REPORT_S = 2.0
 
 
 class _Interrupted(Exception):
@@ -44,62 +57,62 @@ def common_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", required=True, help="scenario TOML (path or bundled name)")
     parser.add_argument("--run-id", required=True, help="run id (topic scope)")
     parser.add_argument("--endpoint", required=True, help="coordinator router endpoint, e.g. tcp/127.0.0.1:7447")
-    parser.add_argument("--out", help="MCAP output path (logger only)")
+    parser.add_argument("--out", help="MCAP output path (recorders only)")
     parser.add_argument("--input-timeout", type=float, default=300.0, help="seconds to wait for a tick's inputs")
     parser.add_argument("--log-level", default="INFO")
 
 
 class ServiceRunner:
-    def __init__(self, core: ServiceCore, bus: ZenohBus, topics: Topics, planned: list[str],
-                 input_timeout_s: float = 300.0):
-        self.core = core
+    """One service's loop over its Zenoh session (see the module docstring)."""
+
+    def __init__(self, stepper: Stepper, plan: Plan, bus: ZenohBus, topics: Topics, input_timeout_s: float = 300.0):
+        self.stepper = stepper
+        self.spec = stepper.spec
+        self.name = stepper.name
+        self.plan = plan
+        self.graph = plan.graph
         self.bus = bus
         self.topics = topics
-        self.planned = planned
         self.input_timeout_s = input_timeout_s
-        self.is_logger = core.role == "logger"
-        self.current: int | None = None
-        self.stepped = True
-        self.published = 0
-        self.deferred_errors: list[ErrorReport] = []
-        self.wait_start = time.monotonic()
+        self.granted = 0
+        self.reported = -1
+        self.blocked_since = time.monotonic()
+        self.last_blocked_report = 0.0
+        self._early: list[Any] = []
+        self._root = topics.root + "/"
+        self._suffix_cache: dict[str, tuple[str, type]] = {}
 
     # -- helpers -------------------------------------------------------------------------------
     def publish(self, suffix: str, msg: Any) -> None:
         self.bus.publish(self.topics.key(suffix), encode(msg))
 
-    def _error(self, topic: str, reason: str) -> None:
-        log.warning("%s: rejected message on %s: %s", self.core.name, topic, reason)
-        tick = self.current if self.current is not None else 0
-        if self.is_logger:
-            self.core.record_rejected(topic, reason)  # type: ignore[attr-defined]
+    def _reject(self, topic: str, reason: str) -> None:
+        log.warning("%s: rejected message on %s: %s", self.name, topic, reason)
+        if self.spec.records_all:
+            self.stepper.record_rejection(topic, reason)
             return
-        rep = ErrorReport(run_id=self.topics.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.core.name,
-                          topic=topic, reason=reason[:1000])
-        if self.current is not None and not self.stepped:
-            self.publish(f"svc/{self.core.name}/error", rep)
-            self.published += 1
-        else:
-            self.deferred_errors.append(rep)
+        k = min(self.stepper.next_tick, self.stepper.n_ticks - 1)
+        self.publish(f"svc/{self.name}/error", ErrorReport(
+            run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.name, topic=topic,
+            reason=reason[:1000]))
 
     def handshake(self, timeout_s: float = 60.0) -> None:
-        core, t = self.core, self.topics
-        subs = set()
-        for pattern in core.subscriptions:
-            subs.add(t.all if pattern == "**" else t.key(pattern))
+        t = self.topics
+        subs = {t.all if p == "**" else t.key(p) for p in self.spec.subscriptions()}
         if t.all not in subs:
-            subs |= {t.tick, t.control}
+            subs |= {t.grant, t.control}
         for key in sorted(subs):
             self.bus.subscribe(key)
+        for out in self.spec.outputs:
+            self.bus.declare_publisher(t.key(out.topic))
         self.bus.watch_liveliness(t.alive_all)
-        self.bus.declare_alive(t.alive(core.name))
-        need = set(self.planned) | {COORDINATOR}
+        self.bus.declare_alive(t.alive(self.name))
+        need = set(self.plan.names) | {COORDINATOR}
         alive: set[str] = set()
-        early: list[Any] = []
         deadline = time.monotonic() + timeout_s
         while not need <= alive:
             if time.monotonic() > deadline:
-                raise TimeoutError(f"{core.name}: peers not present after {timeout_s:.0f} s: {sorted(need - alive)}")
+                raise TimeoutError(f"{self.name}: peers not present after {timeout_s:.0f} s: {sorted(need - alive)}")
             ev = self.bus.recv(0.2)
             if ev is None:
                 continue
@@ -108,155 +121,160 @@ class ServiceRunner:
             elif ev.kind == "dead":
                 alive.discard(ev.key.rsplit("/", 1)[1])
             else:
-                early.append(ev)
-        self._early = early
-        self.publish(f"svc/{core.name}/ready", ServiceReady(
-            run_id=t.run_id, tick=0, sim_time_s=0, source=core.name, role=core.role, protocol_version=PROTOCOL_VERSION))
-        log.info("%s: ready (%d peers present)", core.name, len(alive))
+                self._early.append(ev)
+        self.publish(f"svc/{self.name}/ready", ServiceReady(
+            run_id=t.run_id, tick=0, sim_time_s=0, source=self.name, role=self.spec.role,
+            protocol_version=PROTOCOL_VERSION, declaration=self.graph.digest()))
+        log.info("%s: ready (%d peers present)", self.name, len(alive))
 
-    def _try_step_logger(self) -> None:
-        """The logger may run behind the clock: write every complete tick, in order."""
-        core = self.core
-        while core.ready(core.written_through + 1):  # type: ignore[attr-defined]
-            k = core.written_through + 1  # type: ignore[attr-defined]
-            core.step(k)
-            self.publish(f"svc/{core.name}/done", ServiceDone(
-                run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=core.name, n_published=0))
-
-    def _try_step(self) -> None:
-        if self.is_logger:
-            self._try_step_logger()
-            return
-        k = self.current
-        if k is None or self.stepped or not self.core.ready(k):
-            return
-        outs = self.core.step(k)
-        for suffix, msg in outs:
-            self.publish(suffix, msg)
-        self.published += len(outs)
-        self.publish(f"svc/{self.core.name}/done", ServiceDone(
-            run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.core.name,
-            n_published=self.published))
-        self.core.after_tick(k)
-        self.stepped = True
+    def _classify(self, key: str) -> tuple[str, type] | None:
+        got = self._suffix_cache.get(key)
+        if got is None:
+            if not key.startswith(self._root):
+                raise ValueError(f"key {key!r} is not in run {self.topics.run_id!r}")
+            suffix = key[len(self._root):]
+            got = (suffix, topic_type(suffix))
+            if len(self._suffix_cache) < 10000:
+                self._suffix_cache[key] = got
+        return got
 
     def _handle(self, ev: Any) -> str | None:
         """Process one bus event; returns a final status when the run ends."""
         if ev.kind == "dead":
-            who = ev.key.rsplit("/", 1)[1]
-            if who == COORDINATOR:
-                log.error("%s: coordinator is gone; stopping", self.core.name)
+            if ev.key.rsplit("/", 1)[1] == COORDINATOR:
+                log.error("%s: coordinator is gone; stopping", self.name)
                 return "aborted"
             return None
         if ev.kind == "alive":
             return None
         try:
-            suffix = self.topics.suffix(ev.key)
-            cls = topic_type(suffix)
+            suffix, cls = self._classify(ev.key)  # type: ignore[misc]
         except (KeyError, ValueError) as exc:
-            self._error(ev.key, str(exc))
+            self._reject(ev.key, str(exc))
             return None
+        if cls is Grant or cls is RunControl:
+            try:
+                msg = decode(ev.payload, cls)
+            except ProtocolError as exc:
+                self._reject(suffix, str(exc))
+                return None
+            if msg.source != COORDINATOR or msg.run_id != self.topics.run_id:
+                self._reject(suffix, f"{cls.SCHEMA_NAME} from {msg.source!r}, not this run's coordinator")
+                return None
+            if isinstance(msg, Grant):
+                self.granted = max(self.granted, msg.until_tick)
+                return None
+            if msg.kind in ("stop", "abort"):
+                log.info("%s: run %s (%s)", self.name, msg.kind, msg.reason)
+                if msg.kind == "stop":
+                    return "complete"
+                return "interrupted" if msg.reason.startswith("interrupted") else "aborted"
+            return None
+        output = self.graph.outputs.get(suffix)
+        if output is not None and not output.recorded:
+            return None                      # another service's control plane (a recorder sees '**')
         try:
             msg = decode(ev.payload, cls)
             if msg.run_id != self.topics.run_id:
                 raise ProtocolError(cls.SCHEMA_NAME, "run_id", f"{msg.run_id!r} is not this run ({self.topics.run_id!r})")
             if msg.sim_time_s != msg.tick * TICK_S:
                 raise ProtocolError(cls.SCHEMA_NAME, "sim_time_s", f"{msg.sim_time_s} != tick*{TICK_S}")
-        except ProtocolError as exc:
-            self._error(suffix, str(exc))
-            return None
-        if isinstance(msg, Tick):
-            if msg.source != COORDINATOR:
-                self._error(suffix, f"tick from {msg.source!r}, not the coordinator")
-                return None
-            if self.is_logger:
-                self.core.accept_raw(suffix, msg, ev.payload)  # type: ignore[attr-defined]
-                self.current = msg.tick
-                return None
-            self.current, self.stepped, self.published = msg.tick, False, 0
-            self.wait_start = time.monotonic()
-            for rep in self.deferred_errors:   # rejected after our last 'done': count them in this tick
-                self.publish(f"svc/{self.core.name}/error",
-                             dataclasses.replace(rep, tick=msg.tick, sim_time_s=msg.sim_time_s))
-                self.published += 1
-            self.deferred_errors.clear()
-            outs = self.core.release(msg.tick)
-            for s, m in outs:
-                self.publish(s, m)
-            self.published += len(outs)
-        elif isinstance(msg, RunControl):
-            if msg.kind in ("stop", "abort"):
-                log.info("%s: run %s (%s)", self.core.name, msg.kind, msg.reason)
-                if msg.kind == "stop":
-                    return "complete"
-                return "interrupted" if msg.reason.startswith("interrupted") else "aborted"
-            return None
-        elif self.is_logger:
-            self.core.accept_raw(suffix, msg, ev.payload)  # type: ignore[attr-defined]
-        elif isinstance(msg, (ServiceReady, ServiceDone)):
-            return None
-        else:
-            try:
-                self.core.accept(suffix, msg)
-            except InboxError as exc:
-                self._error(suffix, str(exc))
+            owner = self.graph.owner_of(suffix)
+            if owner is None:
+                raise ProtocolError(cls.SCHEMA_NAME, "<topic>", f"no service of this run declares {suffix!r}")
+            if msg.source != owner:
+                raise ProtocolError(cls.SCHEMA_NAME, "source", f"{msg.source!r} does not own {suffix!r} ({owner!r} does)")
+            self.stepper.offer(suffix, msg, ev.payload if self.spec.records_all else None)
+        except (ProtocolError, Rejected) as exc:
+            self._reject(suffix, str(exc))
         return None
+
+    def _advance(self) -> None:
+        st = self.stepper
+        before = st.next_tick
+        for suffix, msg in st.advance(self.granted):
+            self.publish(suffix, msg)
+        now = time.monotonic()
+        if st.next_tick != before:
+            self.blocked_since = now
+            last = st.next_tick - 1
+            if last // PROGRESS_EVERY_TICKS != (before - 1) // PROGRESS_EVERY_TICKS or st.done:
+                self._progress(last, (), 0.0)
+        elif not st.done and st.next_tick < self.granted and now - self.blocked_since > BLOCKED_REPORT_S \
+                and now - self.last_blocked_report > BLOCKED_REPORT_S:
+            self.last_blocked_report = now
+            self._progress(st.next_tick - 1, tuple(st.missing()), now - self.blocked_since)
+
+    def _progress(self, tick: int, waiting: tuple[str, ...], blocked_s: float) -> None:
+        k = max(tick, 0)
+        self.reported = max(self.reported, tick)
+        self.publish(f"svc/{self.name}/progress", Progress(
+            run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.name,
+            waiting_for=tuple(w[:200] for w in waiting[:20]), blocked_s=round(blocked_s, 3)))
 
     def loop(self) -> str:
         for ev in self._early:
             status = self._handle(ev)
             if status:
                 return status
+        self._early.clear()
+        st = self.stepper
         while True:
             ev = self.bus.recv(0.2)
-            if ev is not None:
+            while ev is not None:
                 status = self._handle(ev)
                 if status:
                     return status
-            self._try_step()
-            if (not self.is_logger and self.current is not None and not self.stepped
-                    and time.monotonic() - self.wait_start > self.input_timeout_s):
-                missing = self.core.inbox.missing(self.core.required(self.current), self.current)
-                raise TimeoutError(f"{self.core.name}: tick {self.current}: inputs missing after "
-                                   f"{self.input_timeout_s:.0f} s: {missing}")
+                ev = self.bus.recv(0.0)     # drain what is already queued before stepping
+            self._advance()
+            if not st.done and st.next_tick < self.granted and \
+                    time.monotonic() - self.blocked_since > self.input_timeout_s:
+                raise TimeoutError(f"{self.name}: tick {st.next_tick}: inputs missing after "
+                                   f"{self.input_timeout_s:.0f} s: {st.missing()}")
 
 
-def serve(service: str | None = None, argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m thermalsim.services.<name>``."""
-    parser = argparse.ArgumentParser(prog=f"thermalsim.services.{service or '<name>'}",
+def serve(argv: list[str] | None = None) -> int:
+    """Entry point of every service process: ``python -m <module> --service NAME ...``."""
+    parser = argparse.ArgumentParser(prog="thermalsim service",
                                      description="Run one ThermalSim service process (started by `thermalsim run`).")
     common_args(parser)
-    if service is None or service == "spot":
-        parser.add_argument("--service", required=True, help="service name, e.g. spot-room1")
+    parser.add_argument("--service", required=True, help="the service's name in the run's services table")
     args = parser.parse_args(argv)
-    name = getattr(args, "service", None) or service
+    name = args.service
     logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
                         format=f"%(asctime)s {name} %(levelname)s %(message)s")
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
-    status, code = "aborted", EXIT_ERROR
-    core: ServiceCore | None = None
+    status, code = "aborted", int(ExitCode.FAULT)
+    stepper: Stepper | None = None
     try:
         sc = load_scenario(args.scenario)
-        core = make_core(name, sc, args.run_id, args.out)
+        plan = build_plan(sc, args.run_id)
+        spec = plan.spec(name)
+        core = plan.make_core(name, sc, args.run_id, args.out if spec.records_all else None)
+        stepper = Stepper(core, spec, sc.n_ticks, TICK_S)
         with ZenohBus("client", args.endpoint) as bus:
-            runner = ServiceRunner(core, bus, Topics(args.run_id), service_names(sc), args.input_timeout)
+            runner = ServiceRunner(stepper, plan, bus, Topics(args.run_id), args.input_timeout)
             runner.handshake()
             status = runner.loop()
-            code = EXIT_OK if status == "complete" else EXIT_PEER_LOST
+            code = int(ExitCode.OK) if status == "complete" else int(ExitCode.PEER_LOST)
     except _Interrupted as exc:
         log.warning("%s: interrupted by %s", name, exc)
-        status, code = "interrupted", EXIT_INTERRUPTED
+        status, code = "interrupted", int(ExitCode.INTERRUPTED)
     except Exception as exc:
         log.exception("%s failed: %s", name, exc)
-        status, code = "aborted", EXIT_ERROR
+        status, code = "aborted", int(ExitCode.FAULT)
     finally:
-        if core is not None:
+        if stepper is not None:
             try:
-                core.finish()
-                if core.role == "logger":
-                    path = core.finish_recording(status)  # type: ignore[attr-defined]
-                    log.info("logger: recording written to %s (%s)", path, status)
+                stepper.finish(status)
+                path = getattr(stepper.core, "result_path", None)
+                if path is not None:
+                    log.info("%s: recording written to %s (%s)", name, path, status)
             except Exception:
                 log.exception("%s: error while finishing", name)
     return code
+
+
+if __name__ == "__main__":
+    sys.exit(serve())

@@ -1,0 +1,147 @@
+"""Stepping one service core from its declaration - the same code in both run modes.
+
+A ``Stepper`` holds a core, its (resolved) declaration and the messages it has received, and
+advances the core tick by tick: ``release(k)``, then ``step(k)`` as soon as every input the
+declaration requires at tick k is in, then on to k + 1, up to the coordinator's grant. No
+barrier: a service runs as far as its inputs allow (the plant/SPOT loop sets the pace; the
+weather and occupancy sources run ahead within the grant). The transport (Zenoh in
+thermalsim.runtime.shell, a loop in thermalsim.runtime.inprocess) only calls ``offer`` and
+``advance``.
+"""
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from thermalsim.protocols import ErrorReport, encode
+from thermalsim.runtime.core import Outbound, RecorderCore, ServiceCore, TickInputs
+from thermalsim.runtime.declare import ServiceSpec
+
+log = logging.getLogger(__name__)
+
+#: a recorded message as the recorder keeps it: (topic suffix, message type, bytes, sim_time_s)
+Record = tuple[str, type, bytes, int]
+
+
+class Rejected(ValueError):
+    """A received message was refused (duplicate, out of the run's ticks, not owned, ...)."""
+
+
+class Stepper:
+    """Advances one core (see the module docstring)."""
+
+    def __init__(self, core: ServiceCore, spec: ServiceSpec, n_ticks: int, tick_s: int = 30):
+        self.core = core
+        self.spec = spec
+        self.name = spec.name
+        self.n_ticks = n_ticks
+        self.tick_s = tick_s
+        self.next_tick = 0
+        self.released = False
+        self.records_all = spec.records_all
+        self._by_tick: dict[int, dict[str, Any]] = {}
+        self._records: dict[int, list[Record]] = {}
+        self._keep = spec.max_lag_ticks
+        self._outputs = {o.topic for o in spec.outputs}
+        self._inputs = {i.topic for i in spec.inputs}
+        self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
+
+    @property
+    def done(self) -> bool:
+        return self.next_tick >= self.n_ticks
+
+    # -- receiving ------------------------------------------------------------------------------
+    def offer(self, topic: str, msg: Any, raw: bytes | None = None) -> None:
+        """Keep a received message. Raises ``Rejected`` for a duplicate of a kept one or a tick
+        outside the run. Messages of ticks already stepped and no longer needed are dropped."""
+        tick = msg.tick
+        if tick >= self.n_ticks:
+            raise Rejected(f"tick {tick} is beyond the run's last tick {self.n_ticks - 1}")
+        if self.records_all:
+            self._record(topic, msg, raw)
+            return
+        if tick < self.next_tick - self._keep:
+            return                       # already stepped past it (e.g. a rate the core does not need)
+        bucket = self._by_tick.get(tick)
+        if bucket is None:
+            bucket = self._by_tick[tick] = {}
+        elif topic in bucket:
+            raise Rejected(f"duplicate message on '{topic}' for tick {tick} (the first one is kept)")
+        bucket[topic] = msg
+
+    def _record(self, topic: str, msg: Any, raw: bytes | None) -> None:
+        if raw is None:
+            raw = encode(msg)
+        tick = msg.tick
+        scheduled = topic in self._inputs
+        if tick < self.next_tick:
+            if scheduled:
+                raise Rejected(f"late or duplicate message on '{topic}' for tick {tick} (already written)")
+            tick = self.next_tick        # an event after its tick was written: record it with the next
+        bucket = self._by_tick.get(tick)
+        if bucket is None:
+            bucket = self._by_tick[tick] = {}
+        if scheduled:
+            if topic in bucket:
+                raise Rejected(f"duplicate message on '{topic}' for tick {tick} (the first one is kept)")
+            bucket[topic] = msg
+        self._records.setdefault(tick, []).append((topic, type(msg), raw, msg.sim_time_s))
+
+    def record_rejection(self, topic: str, reason: str) -> None:
+        """A recorder keeps a trace of a message it refused (an ErrorReport at its next tick)."""
+        k = min(self.next_tick, self.n_ticks - 1)
+        rep = ErrorReport(run_id=self.core.run_id, tick=k, sim_time_s=k * self.tick_s, source=self.name,
+                          topic=topic, reason=reason[:1000])
+        self._records.setdefault(k, []).append((f"svc/{self.name}/error", ErrorReport, encode(rep), rep.sim_time_s))
+
+    # -- stepping -------------------------------------------------------------------------------
+    def missing(self, tick: int | None = None) -> list[str]:
+        """Topics of the inputs still missing for ``tick`` (default: the next one)."""
+        k = self.next_tick if tick is None else tick
+        return [f"{t}" if lag == 0 else f"{t}@k-{lag}" for t, lag in self.spec.required_at(k)
+                if t not in self._by_tick.get(k - lag, {})]
+
+    def ready(self) -> bool:
+        k = self.next_tick
+        by = self._by_tick
+        for topic, lag in self.spec.required_at(k):
+            bucket = by.get(k - lag)
+            if bucket is None or topic not in bucket:
+                return False
+        return True
+
+    def advance(self, until: int) -> list[Outbound]:
+        """Run every tick below ``until`` whose inputs are in; return what the core published."""
+        out: list[Outbound] = []
+        limit = min(until, self.n_ticks)
+        while self.next_tick < limit:
+            k = self.next_tick
+            if not self.released:
+                out += self._checked(self.core.release(k), k)
+                self.released = True
+            if not self.ready():
+                break
+            inputs = TickInputs(k, self._by_tick, self._allowed,
+                                self._records.pop(k, []) if self.records_all else None)
+            out += self._checked(self.core.step(k, inputs), k)
+            self._by_tick.pop(k - self._keep, None)
+            self.next_tick = k + 1
+            self.released = False
+        return out
+
+    def finish(self, status: str, reason: str = "") -> None:
+        """End the core: a recorder first writes what it still holds (an aborted tick)."""
+        if self.records_all and isinstance(self.core, RecorderCore):
+            for k in sorted(self._records):
+                self.core.write_records(self._records[k])
+            self._records.clear()
+        self.core.finish(status, reason)
+
+    def _checked(self, outs: list[Outbound], tick: int) -> list[Outbound]:
+        for topic, msg in outs:
+            if topic not in self._outputs:
+                raise RuntimeError(f"service {self.name!r} published {topic!r}, which it does not declare")
+            if msg.tick != tick or msg.source != self.name:
+                raise RuntimeError(f"service {self.name!r} published {topic!r} stamped tick {msg.tick} from "
+                                   f"{msg.source!r} while at tick {tick}")
+        return outs
