@@ -163,7 +163,7 @@ def encode(msg: Any) -> bytes:
     cls = type(msg)
     body: dict[str, Any] = {"schema": cls.SCHEMA_NAME, "schema_version": cls.SCHEMA_VERSION}
     for name in _field_names(cls):
-        body[name] = _plain(getattr(msg, name))
+        body[name] = getattr(msg, name)      # msgpack packs tuples as arrays: the same bytes as lists
     return msgpack.packb(body, use_bin_type=True)
 
 

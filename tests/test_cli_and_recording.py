@@ -92,3 +92,37 @@ def test_bad_scenario_exits_2_naming_file_and_field(tmp_path):
                           text=True)
     assert proc.returncode == 2
     assert str(bad) in proc.stderr and "controller.kind" in proc.stderr
+
+
+def test_batched_mcap_writes_give_the_same_bytes(tmp_path):
+    """McapRecorder.write_many (the logger's path) = write() message by message, byte for byte,
+    across chunk boundaries."""
+    from thermalsim.protocols import SpotCommand, WeatherActual, encode
+    from thermalsim.recording.writer import McapRecorder
+
+    def messages():
+        for k in range(300):
+            yield ("thermalsim/r/weather/actual", WeatherActual,
+                   encode(WeatherActual(run_id="r", tick=k, sim_time_s=30 * k, source="weather", t_out_c=-3.0 + k / 7)),
+                   30 * k)
+            yield ("thermalsim/r/spot/room1/command", SpotCommand,
+                   encode(SpotCommand(run_id="r", tick=k, sim_time_s=30 * k, source="spot-room1", room_id="room1",
+                                      fan_speed_m_s=0.0, heater_duty=k / 300, mode="heater")), 30 * k)
+
+    paths = []
+    for how in ("one", "many"):
+        rec = McapRecorder(tmp_path / f"{how}.mcap", library="test", flush_every_ticks=7)
+        rec._writer._Writer__chunk_size = 2000          # small chunks: the size limit is crossed too
+        batch = list(messages())
+        for k in range(0, len(batch), 10):
+            part = batch[k:k + 10]
+            if how == "one":
+                for m in part:
+                    rec.write(*m)
+            else:
+                rec.write_many(part)
+            rec.tick_done(k // 2)
+        paths.append(rec.finish("complete"))
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+    msgs, _meta, finished = read_recording(paths[1])
+    assert finished and len(msgs) == 600

@@ -78,7 +78,7 @@ class ControllerCore(ServiceCore):
     @classmethod
     def declare(cls, ctx: ServiceContext) -> ServiceSpec:
         sc = ctx.scenario
-        return service_spec(ctx.name, "controller", inputs=controller_inputs(sc),
+        return service_spec(ctx.name, "controller", inputs=controller_inputs(sc), long_steps=True,
                             description=f"central controller ({sc.controller})", outputs=(
             Output("control/ahu", AhuCommand, Every(sc.decision_period_ticks), phase="step",
                    description="u, r and room flows for the next decision period"),

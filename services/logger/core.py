@@ -71,8 +71,8 @@ class LoggerCore(RecorderCore):
     def write_records(self, records: list[Record]) -> None:
         """Write one tick's records, sorted by topic (a stable sort keeps each topic's order)."""
         root = self.root
-        for suffix, cls, raw, t_s in sorted(records, key=lambda e: e[0]):
-            self.recorder.write(f"{root}/{suffix}", cls, raw, t_s)
+        self.recorder.write_many((f"{root}/{suffix}", cls, raw, t_s)
+                                 for suffix, cls, raw, t_s in sorted(records, key=lambda e: e[0]))
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         self.write_records(inputs.records)

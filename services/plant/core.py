@@ -75,6 +75,7 @@ class PlantCore(ServiceCore):
         self.state = self._initial_state()
         self.command: AhuCommand | None = None
         self.command_until = -1
+        self.applied: tuple[float, float, np.ndarray, list[str]] = (0.0, 0.0, np.zeros(len(self.rooms)), [])
         self.spot_topics = tuple(f"spot/{r}/command" for r in self.rooms) if sc.spot_enabled else ()
         self.no_heater = np.zeros(len(self.rooms))
 
@@ -105,10 +106,12 @@ class PlantCore(ServiceCore):
                 raise ValueError(f"control/ahu room_ids {cmd.room_ids} do not match the building {self.rooms}")
             self.command = cmd
             self.command_until = tick + cmd.valid_ticks
+            # the equipment limits, applied once per command (it holds for valid_ticks)
+            self.applied = clip_command(self.building, cmd.supply_temp_c, cmd.recirc_fraction,
+                                        np.asarray(cmd.room_flow_m3_s, dtype=float))
         if self.command is None or tick >= self.command_until:
             raise RuntimeError(f"tick {tick}: no valid controller command (last valid until {self.command_until})")
-        u, r, flows, clipped = clip_command(self.building, self.command.supply_temp_c, self.command.recirc_fraction,
-                                            np.asarray(self.command.room_flow_m3_s, dtype=float))
+        u, r, flows, clipped = self.applied
         heater = (np.array([inputs.get(t).heater_duty for t in self.spot_topics]) if self.spot_topics
                   else self.no_heater)
         t_out = inputs.get("weather/actual").t_out_c
@@ -119,8 +122,9 @@ class PlantCore(ServiceCore):
                             ahu_params=self.ahu_params)
         self.state = result.state
         p = result.power
+        flow_values = tuple(flows.tolist())
         return [("plant/ahu", AhuState(
-            **self.header(tick), supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=tuple(flows.tolist()),
+            **self.header(tick), supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flow_values,
             total_flow_m3_s=result.total_flow_m3_s, t_out_c=float(t_out), t_mixed_c=p.t_mixed_c, t_coil_c=p.t_coil_c,
             heating_kw=p.heating_kw, cooling_kw=p.cooling_kw, fan_kw=p.fan_kw, spot_heater_kw=p.spot_heater_kw,
             power_kw=p.total_kw, clipped="; ".join(clipped),

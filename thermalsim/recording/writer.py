@@ -12,14 +12,18 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
 from thermalsim.protocols.codec import json_schema
 
 NS_PER_S = 1_000_000_000
+_MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # MCAP Message record: opcode 0x05, length, channel, sequence, times
+_MESSAGE_OPCODE = 0x05
 
 
 class McapRecorder:
@@ -64,6 +68,58 @@ class McapRecorder:
         t_ns = int(round(sim_time_s * NS_PER_S))
         self._writer.add_message(channel_id=cid, log_time=t_ns, data=payload, publish_time=t_ns, sequence=seq)
         self.n_messages += 1
+
+    def write_many(self, records: Iterable[tuple[str, type, bytes, float]]) -> None:
+        """Write several messages (e.g. one tick's) - the same bytes as ``write`` one by one.
+
+        The mcap writer serialises each message through several Python calls; here the
+        records go straight into the open chunk with one ``struct`` call each, updating the
+        chunk's message index and the file statistics exactly as ``Writer.add_message``
+        does (tests/test_cli_and_recording.py compares the two byte for byte). Falls back to
+        ``write`` if this mcap version's writer is laid out differently.
+        """
+        w = self._writer
+        chunk = getattr(w, "_Writer__chunk_builder", None)
+        stats = getattr(w, "_Writer__statistics", None)
+        finalize = getattr(w, "_Writer__maybe_finalize_chunk", None)
+        chunk_size = getattr(w, "_Writer__chunk_size", None)
+        buf = getattr(getattr(chunk, "record_writer", None), "_buffer", None)
+        if chunk is None or stats is None or finalize is None or buf is None or chunk_size is None \
+                or not hasattr(chunk, "message_indices"):
+            for topic, msg_type, payload, sim_time_s in records:
+                self.write(topic, msg_type, payload, sim_time_s)
+            return
+        pack = _MESSAGE_HEADER.pack
+        counts = stats.channel_message_counts
+        for topic, msg_type, payload, sim_time_s in records:
+            cid = self._channel(topic, msg_type)
+            chunk = w._Writer__chunk_builder           # a finalised chunk is replaced by reset(), not swapped
+            seq = self._seq.get(cid, 0)
+            self._seq[cid] = seq + 1
+            t_ns = int(round(sim_time_s * NS_PER_S))
+            if stats.message_count == 0:
+                stats.message_start_time = t_ns
+            else:
+                stats.message_start_time = min(t_ns, stats.message_start_time)
+            stats.message_end_time = max(t_ns, stats.message_end_time)
+            counts[cid] += 1
+            stats.message_count += 1
+            if chunk.num_messages == 0:
+                chunk.message_start_time = t_ns
+            else:
+                chunk.message_start_time = min(chunk.message_start_time, t_ns)
+            chunk.message_end_time = max(chunk.message_end_time, t_ns)
+            index = chunk.message_indices.get(cid)
+            if not index:
+                index = chunk.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+            out = chunk.record_writer._buffer
+            index.records.append((t_ns, out.tell()))
+            chunk.num_messages += 1
+            out.write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
+            out.write(payload)
+            self.n_messages += 1
+            if out.tell() > chunk_size:
+                finalize()
 
     def tick_done(self, tick: int) -> None:
         if tick - self._last_flush_tick >= self.flush_every_ticks:

@@ -1,6 +1,6 @@
-"""The bus: a thin wrapper over a Zenoh session delivering everything into one queue.
-
-Services run a single-threaded loop over ``ZenohBus.recv``; Zenoh callbacks only enqueue.
+"""The bus: a thin wrapper over a Zenoh session delivering everything into one queue, or -
+once a handler is set (``deliver_to``) - straight to that handler from Zenoh's callback
+thread (no hand-off to another thread: the fast path for services whose steps are short).
 Facts designed around (measured with zenoh 1.10, docs/architecture.md): publish with
 CongestionControl.BLOCK (the default DROP can lose messages under load); the coordinator
 runs a router-mode session on a loopback port and every service is a client of it, with
@@ -17,7 +17,7 @@ import queue
 import socket
 import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 log = logging.getLogger(__name__)
 
@@ -61,18 +61,31 @@ class ZenohBus:
         import zenoh
 
         self._zenoh = zenoh
-        self._queue: "queue.Queue[BusEvent]" = queue.Queue()
+        self._queue: "queue.SimpleQueue[BusEvent]" = queue.SimpleQueue()   # C-level: cheap hand-off
         self._session = zenoh.open(zenoh_config(mode, endpoint))
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
         self._tokens: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
+        self._handler: Callable[[BusEvent], None] | None = None
 
     # -- receiving ---------------------------------------------------------------------------
+    def deliver_to(self, handler: Callable[[BusEvent], None] | None) -> None:
+        """From now on, call ``handler(event)`` in Zenoh's callback thread instead of queueing
+        (the handler serialises itself). Events queued before stay in the queue: drain them."""
+        self._handler = handler
+
+    def _deliver(self, ev: BusEvent) -> None:
+        handler = self._handler
+        if handler is None:
+            self._queue.put(ev)
+        else:
+            handler(ev)
+
     def subscribe(self, key_expr: str) -> None:
         def on_sample(sample: Any) -> None:
-            self._queue.put(BusEvent("msg", str(sample.key_expr), sample.payload.to_bytes()))
+            self._deliver(BusEvent("msg", str(sample.key_expr), sample.payload.to_bytes()))
 
         self._subs.append(self._session.declare_subscriber(key_expr, on_sample))
 
@@ -82,7 +95,7 @@ class ZenohBus:
 
         def on_token(sample: Any) -> None:
             kind = "alive" if sample.kind == z.SampleKind.PUT else "dead"
-            self._queue.put(BusEvent(kind, str(sample.key_expr)))
+            self._deliver(BusEvent(kind, str(sample.key_expr)))
 
         self._subs.append(self._session.liveliness().declare_subscriber(key_expr, on_token, history=True))
 

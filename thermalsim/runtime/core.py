@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from thermalsim.scenario import Scenario
 
 Outbound = tuple[str, Any]      # (topic suffix, message object)
+TICK_S = 30                     # the base tick [s] (thermalsim.scenario.TICK_S; no import cycle here)
 C = TypeVar("C", bound="ServiceCore")
 
 
@@ -111,7 +112,6 @@ class ServiceCore:
 
     def header(self, tick: int) -> dict[str, Any]:
         """The message header of this service at ``tick`` (run id, tick, simulated time, source)."""
-        from thermalsim.scenario import TICK_S
         return {"run_id": self.run_id, "tick": tick, "sim_time_s": tick * TICK_S, "source": self.name}
 
 

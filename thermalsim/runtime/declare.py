@@ -107,6 +107,9 @@ class ServiceSpec:
     rate: Every = EVERY_TICK
     records_all: bool = False
     description: str = ""
+    #: a step may take long (seconds: an MPC solve), so its process steps in its main thread
+    #: rather than in the bus's receive thread (which must keep serving the session)
+    long_steps: bool = False
     _cache: dict[int, tuple[tuple[str, int], ...]] = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     def __post_init__(self) -> None:
@@ -180,10 +183,10 @@ def standard_outputs(name: str) -> tuple[Output, ...]:
 
 
 def service_spec(name: str, role: str, *, inputs: tuple[Input, ...] = (), outputs: tuple[Output, ...] = (),
-                 records_all: bool = False, description: str = "") -> ServiceSpec:
+                 records_all: bool = False, description: str = "", long_steps: bool = False) -> ServiceSpec:
     """A ServiceSpec with the standard outputs added (what every ``declare`` returns)."""
     return ServiceSpec(name=name, role=role, inputs=inputs, outputs=outputs + standard_outputs(name),
-                       records_all=records_all, description=description)
+                       records_all=records_all, description=description, long_steps=long_steps)
 
 
 #: the coordinator's outputs (it is part of the runtime, not a row of the services table)

@@ -21,11 +21,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import resource
 import signal
 import sys
+import threading
 import time
 from typing import Any
 
+from thermalsim.building import ConfigError
 from thermalsim.exitcodes import ExitCode
 from thermalsim.protocols import ErrorReport, Grant, Progress, ProtocolError, RunControl, ServiceReady, Topics, decode
 from thermalsim.protocols import encode
@@ -213,12 +216,85 @@ class ServiceRunner:
             waiting_for=tuple(w[:200] for w in waiting[:20]), blocked_s=round(blocked_s, 3)))
 
     def loop(self) -> str:
+        """Step in the main thread over the queue (long steps) or in the receive thread."""
+        return self._loop_queued() if self.spec.long_steps else self._loop_direct()
+
+    def _check_timeout(self) -> None:
+        st = self.stepper
+        if not st.done and st.next_tick < self.granted and \
+                time.monotonic() - self.blocked_since > self.input_timeout_s:
+            raise TimeoutError(f"{self.name}: tick {st.next_tick}: inputs missing after "
+                               f"{self.input_timeout_s:.0f} s: {st.missing()}")
+
+    def _loop_direct(self) -> str:
+        lock = threading.Lock()
+        finished = threading.Event()
+        outcome: dict[str, Any] = {}
+
+        def on_event(ev: Any) -> None:
+            with lock:
+                if finished.is_set():
+                    return
+                try:
+                    status = self._handle(ev)
+                    if status:
+                        outcome["status"] = status
+                        finished.set()
+                        return
+                    self._advance()
+                except BaseException as exc:   # surfaces in the main thread
+                    outcome["error"] = exc
+                    finished.set()
+
+        with lock:
+            self.bus.deliver_to(on_event)
+        try:
+            self._direct_main(lock, finished, outcome)
+        finally:
+            finished.set()                 # callbacks from now on return at once
+            self.bus.deliver_to(None)
+            with lock:                     # wait for a callback still inside the stepper
+                pass
+        if "error" in outcome:
+            raise outcome["error"]
+        return str(outcome["status"])
+
+    def _direct_main(self, lock: threading.Lock, finished: threading.Event, outcome: dict[str, Any]) -> None:
+        """The main thread's part of direct delivery: the periodic checks (and the queue)."""
+        while True:
+            with lock:
+                if not finished.is_set():
+                    try:
+                        for ev in [*self._early, *self._drain()]:    # anything queued before the switch
+                            status = self._handle(ev)
+                            if status:
+                                outcome["status"] = status
+                                finished.set()
+                                break
+                        self._early.clear()
+                        if not finished.is_set():
+                            self._advance()
+                            self._check_timeout()
+                    except BaseException as exc:
+                        outcome["error"] = exc
+                        finished.set()
+            if finished.wait(0.2):
+                return
+
+    def _drain(self) -> list[Any]:
+        out = []
+        ev = self.bus.recv(0.0)
+        while ev is not None:
+            out.append(ev)
+            ev = self.bus.recv(0.0)
+        return out
+
+    def _loop_queued(self) -> str:
         for ev in self._early:
             status = self._handle(ev)
             if status:
                 return status
         self._early.clear()
-        st = self.stepper
         while True:
             ev = self.bus.recv(0.2)
             while ev is not None:
@@ -227,10 +303,7 @@ class ServiceRunner:
                     return status
                 ev = self.bus.recv(0.0)     # drain what is already queued before stepping
             self._advance()
-            if not st.done and st.next_tick < self.granted and \
-                    time.monotonic() - self.blocked_since > self.input_timeout_s:
-                raise TimeoutError(f"{self.name}: tick {st.next_tick}: inputs missing after "
-                                   f"{self.input_timeout_s:.0f} s: {st.missing()}")
+            self._check_timeout()
 
 
 def serve(argv: list[str] | None = None) -> int:
@@ -261,6 +334,9 @@ def serve(argv: list[str] | None = None) -> int:
     except _Interrupted as exc:
         log.warning("%s: interrupted by %s", name, exc)
         status, code = "interrupted", int(ExitCode.INTERRUPTED)
+    except ConfigError as exc:
+        log.error("%s: %s", name, exc)
+        status, code = "aborted", int(ExitCode.BAD_INPUT)
     except Exception as exc:
         log.exception("%s failed: %s", name, exc)
         status, code = "aborted", int(ExitCode.FAULT)
@@ -273,6 +349,8 @@ def serve(argv: list[str] | None = None) -> int:
                     log.info("%s: recording written to %s (%s)", name, path, status)
             except Exception:
                 log.exception("%s: error while finishing", name)
+        ru = resource.getrusage(resource.RUSAGE_SELF)
+        log.info("%s: exit %d (%s); CPU %.2f s user + %.2f s system", name, code, status, ru.ru_utime, ru.ru_stime)
     return code
 
 

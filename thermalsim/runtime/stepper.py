@@ -42,6 +42,9 @@ class Stepper:
         self._by_tick: dict[int, dict[str, Any]] = {}
         self._records: dict[int, list[Record]] = {}
         self._keep = spec.max_lag_ticks
+        # the readiness rule of every tick, precomputed from the declaration
+        self._period = spec.period_ticks
+        self._schedule = [spec.required_at(k) for k in range(self._keep, self._keep + self._period)]
         self._outputs = {o.topic for o in spec.outputs}
         self._inputs = {i.topic for i in spec.inputs}
         self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
@@ -98,13 +101,18 @@ class Stepper:
     def missing(self, tick: int | None = None) -> list[str]:
         """Topics of the inputs still missing for ``tick`` (default: the next one)."""
         k = self.next_tick if tick is None else tick
-        return [f"{t}" if lag == 0 else f"{t}@k-{lag}" for t, lag in self.spec.required_at(k)
+        return [f"{t}" if lag == 0 else f"{t}@k-{lag}" for t, lag in self.required(k)
                 if t not in self._by_tick.get(k - lag, {})]
+
+    def required(self, tick: int) -> tuple[tuple[str, int], ...]:
+        if tick < self._keep:
+            return self.spec.required_at(tick)
+        return self._schedule[(tick - self._keep) % self._period]
 
     def ready(self) -> bool:
         k = self.next_tick
         by = self._by_tick
-        for topic, lag in self.spec.required_at(k):
+        for topic, lag in self.required(k):
             bucket = by.get(k - lag)
             if bucket is None or topic not in bucket:
                 return False
