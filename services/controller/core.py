@@ -18,6 +18,7 @@ ErrorReport published before the command).
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import numpy as np
 
@@ -25,6 +26,7 @@ from thermalsim.control.base import ControllerContext, Decision, Observation, ho
 from thermalsim.control.estimator import DeltaObserver
 from thermalsim.control.registry import controller_spec, make_controller
 from thermalsim.control.schedule import ScheduleController
+from thermalsim.physics.params import PhysicalParams
 from thermalsim.protocols import (
     AhuCommand, ErrorReport, OccupancyActual, OccupancyForecast, RoomStates, SpotCommand, WeatherActual,
     WeatherForecast,
@@ -102,16 +104,14 @@ class ControllerCore(ServiceCore):
             self.estimator = DeltaObserver(self._model_params(), scenario.plant_model, float(TICK_S), n)
         self.nan_rooms = np.full(n, np.nan)
 
-    def _model_params(self):  # type: ignore[no-untyped-def]
-        """The controller's model parameters (the building's, with the MPC's model_params overrides)."""
+    def _model_params(self) -> PhysicalParams:
+        """The controller's model parameters: the building's, with the MPC's ``model_params``
+        overrides (a controller with a wrong model estimates with that model too)."""
         b = self.sc.building
         override = dict(self.sc.controller_options.get("model_params", {}))
         if not override:
             return b.stacked_params()
-        from thermalsim.building import Building
-        from dataclasses import replace
-        rooms = tuple(p.with_overrides(override) for p in b.room_params)
-        return Building.stacked_params(replace(b, room_params=rooms))
+        return replace(b, room_params=tuple(p.with_overrides(override) for p in b.room_params)).stacked_params()
 
     def is_decision(self, tick: int) -> bool:
         return tick % self.sc.decision_period_ticks == 0

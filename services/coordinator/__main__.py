@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import resource
 import signal
 import sys
 
@@ -46,9 +47,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as exc:
         logging.getLogger("thermalsim.coordinator").warning("interrupted (%s)", exc)
         return int(ExitCode.INTERRUPTED)
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    logging.getLogger("thermalsim.coordinator").info("CPU %.2f s user + %.2f s system (router included)",
+                                                     ru.ru_utime, ru.ru_stime)
     if args.result_json:
         with open(args.result_json, "w") as fh:
-            json.dump(result.__dict__, fh)
+            json.dump({**result.__dict__, "cpu_s": ru.ru_utime + ru.ru_stime}, fh)
     if result.status != "complete":
         print(f"coordinator: run aborted: {result.reason}", file=sys.stderr)
         return int(ExitCode.FAULT)

@@ -65,10 +65,11 @@ class OccupancyCore(ServiceCore):
         self.rooms = scenario.rooms
         pool = scenario_pool(scenario)
         n_days = scenario.days + scenario.warmup_days
-        actual_indices = None
+        actual_indices: list[int] | None = None
         if scenario.occupancy_actuals == "eligible":
-            actual_indices = eligible_actuals(pool, error_levels_pct=PAPER_ERROR_LEVELS_PCT, n_patterns=15,
-                                              tolerance_pct=scenario.occupancy_tolerance_pct)
+            actual_indices = [int(i) for i in eligible_actuals(
+                pool, error_levels_pct=PAPER_ERROR_LEVELS_PCT, n_patterns=15,
+                tolerance_pct=scenario.occupancy_tolerance_pct)]
             if len(actual_indices) == 0:
                 raise ValueError(f"occupancy: no real string has 15 candidates at every level {PAPER_ERROR_LEVELS_PCT} % "
                                  f"within ±{scenario.occupancy_tolerance_pct} pp; widen occupancy.tolerance_pct")

@@ -4,4 +4,4 @@ import sys
 from thermalsim.runtime.shell import serve
 
 if __name__ == "__main__":
-    sys.exit(serve())
+    sys.exit(serve(default_service="plant"))

@@ -32,7 +32,7 @@ def fan_speed(t_oc_c: float, pmv_high: float, margin_k: float = SPOT_MARGIN_K) -
     target = pmv_high - P1 * margin_k
     if pmv0 <= target:
         return 0.0
-    return float(min(fan_speed_for_effect(pmv0 - target), FAN_MAX_USEFUL_M_S))
+    return min(float(fan_speed_for_effect(pmv0 - target)), FAN_MAX_USEFUL_M_S)
 
 
 def heater_duty(t_oc_c: float, t_un_c: float, t_low_c: float, *, alpha_in_kw_k: float, q_oc_kw: float,

@@ -25,7 +25,7 @@ import numpy as np
 from thermalsim.building import Building
 from thermalsim.physics.params import PhysicalParams
 from thermalsim.physics.power import AhuPower, ahu_power, mixed_air_temperature
-from thermalsim.physics.thermal import RoomState, single_region_step, two_region_step
+from thermalsim.physics.thermal import RoomState, TwoRegionForm, single_region_step, two_region_step
 
 PlantModel = Literal["two-region-conserving", "two-region-literal", "single-region"]
 PLANT_MODEL_NAMES: tuple[str, ...] = ("two-region-conserving", "two-region-literal", "single-region")
@@ -83,7 +83,7 @@ def plant_tick(state: RoomState, inputs: PlantInputs, *, model: str, tau_s: floa
                                     occupied=inputs.occupied, tau_s=tau_s, params=room_params)
         new_state = RoomState(t_base_c=t_next, delta_k=np.zeros_like(t_next), t_un_c=t_next.copy())
     elif model in ("two-region-conserving", "two-region-literal"):
-        form = "literal" if model == "two-region-literal" else "conserving"
+        form: TwoRegionForm = "literal" if model == "two-region-literal" else "conserving"
         new_state = two_region_step(state, supply_temp_c=u, room_flow_m3_s=flows, t_out_c=inputs.t_out_c,
                                     occupied=inputs.occupied, heater_duty=inputs.heater_duty, tau_s=tau_s, params=room_params,
                                     form=form)

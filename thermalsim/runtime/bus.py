@@ -46,11 +46,17 @@ def zenoh_config(mode: str, endpoint: str) -> Any:
     if mode == "router":
         conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
         conf.insert_json5("connect/endpoints", "[]")
+        conf.insert_json5("scouting/gossip/enabled", "true")     # tells peers of each other (clients ignore it)
+    elif mode == "peer":
+        # a peer links to the router and, told of the other peers by gossip, to each of them:
+        # publications then take one TCP hop instead of two through the router
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
+        conf.insert_json5("scouting/gossip/enabled", "true")
     else:
         conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
         conf.insert_json5("listen/endpoints", "[]")
-    # keep timeouts short so a dead router is noticed quickly
-    conf.insert_json5("scouting/gossip/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "false")
     return conf
 
 

@@ -29,11 +29,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 from thermalsim.protocols import messages as m
 
 Phase = Literal["release", "step"]
+#: a message dataclass of thermalsim.protocols (has SCHEMA_NAME, SCHEMA_VERSION)
+MessageClass = type[Any]
 
 
 @dataclass(frozen=True)
@@ -68,7 +70,7 @@ class Input:
     """A message a service needs: at its ticks ``rate``, the message of tick k - ``lag_ticks``."""
 
     topic: str                       # topic suffix under thermalsim/<run_id>/, e.g. "plant/rooms"
-    message: type
+    message: MessageClass
     rate: Every = EVERY_TICK
     lag_ticks: int = 0               # 0: same tick; 1: previous tick (an explicit cycle break)
     description: str = ""
@@ -84,7 +86,7 @@ class Output:
     scheduled, so no one may require it. ``recorded`` False marks the control plane."""
 
     topic: str
-    message: type
+    message: MessageClass
     rate: Every | None = EVERY_TICK
     phase: Phase = "step"
     recorded: bool = True

@@ -125,7 +125,7 @@ class RunGraph:
     # -- documentation --------------------------------------------------------------------------
     def causality_rows(self, tick_s: int = 30) -> list[tuple[str, str, str, str, str, str]]:
         """(topic, message, publisher, rate, phase, readers) per output, sorted by topic."""
-        rows = []
+        rows: list[tuple[str, str, str, str, str, str]] = []
         for topic in sorted(self.outputs):
             o = self.outputs[topic]
             readers = []
@@ -138,7 +138,7 @@ class RunGraph:
                 if s.records_all and o.recorded:
                     readers.append(f"{s.name} (records)")
             rate = "events" if o.rate is None else o.rate.describe(tick_s)
-            rows.append((topic, o.message.SCHEMA_NAME, self.owners[topic], rate, o.phase if o.rate else "-",
+            rows.append((topic, str(o.message.SCHEMA_NAME), self.owners[topic], rate, o.phase if o.rate else "-",
                          ", ".join(readers) or "-"))
         return rows
 

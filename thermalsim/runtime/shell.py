@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import resource
 import signal
 import sys
@@ -83,7 +84,7 @@ class ServiceRunner:
         self.last_blocked_report = 0.0
         self._early: list[Any] = []
         self._root = topics.root + "/"
-        self._suffix_cache: dict[str, tuple[str, type]] = {}
+        self._suffix_cache: dict[str, tuple[str, Any]] = {}
 
     # -- helpers -------------------------------------------------------------------------------
     def publish(self, suffix: str, msg: Any) -> None:
@@ -130,7 +131,7 @@ class ServiceRunner:
             protocol_version=PROTOCOL_VERSION, declaration=self.graph.digest()))
         log.info("%s: ready (%d peers present)", self.name, len(alive))
 
-    def _classify(self, key: str) -> tuple[str, type] | None:
+    def _classify(self, key: str) -> tuple[str, Any]:
         got = self._suffix_cache.get(key)
         if got is None:
             if not key.startswith(self._root):
@@ -151,13 +152,13 @@ class ServiceRunner:
         if ev.kind == "alive":
             return None
         try:
-            suffix, cls = self._classify(ev.key)  # type: ignore[misc]
+            suffix, cls = self._classify(ev.key)
         except (KeyError, ValueError) as exc:
             self._reject(ev.key, str(exc))
             return None
         if cls is Grant or cls is RunControl:
             try:
-                msg = decode(ev.payload, cls)
+                msg: Any = decode(ev.payload, cls)
             except ProtocolError as exc:
                 self._reject(suffix, str(exc))
                 return None
@@ -217,7 +218,9 @@ class ServiceRunner:
 
     def loop(self) -> str:
         """Step in the main thread over the queue (long steps) or in the receive thread."""
-        return self._loop_queued() if self.spec.long_steps else self._loop_direct()
+        if self.spec.long_steps or os.environ.get("THERMALSIM_PROFILE_DIR"):
+            return self._loop_queued()
+        return self._loop_direct()
 
     def _check_timeout(self) -> None:
         st = self.stepper
@@ -306,12 +309,15 @@ class ServiceRunner:
             self._check_timeout()
 
 
-def serve(argv: list[str] | None = None) -> int:
-    """Entry point of every service process: ``python -m <module> --service NAME ...``."""
-    parser = argparse.ArgumentParser(prog="thermalsim service",
+def serve(argv: list[str] | None = None, default_service: str | None = None) -> int:
+    """Entry point of every service process: ``python -m <module> --service NAME ...``
+    (``default_service``: the name when ``--service`` is not given, e.g. "plant")."""
+    parser = argparse.ArgumentParser(prog=f"thermalsim service {default_service or ''}".strip(),
                                      description="Run one ThermalSim service process (started by `thermalsim run`).")
     common_args(parser)
-    parser.add_argument("--service", required=True, help="the service's name in the run's services table")
+    parser.add_argument("--service", required=default_service is None, default=default_service,
+                        help="the service's name in the run's services table"
+                             + (f" (default {default_service})" if default_service else ""))
     args = parser.parse_args(argv)
     name = args.service
     logging.basicConfig(level=getattr(logging, str(args.log_level).upper(), logging.INFO),
@@ -326,10 +332,17 @@ def serve(argv: list[str] | None = None) -> int:
         spec = plan.spec(name)
         core = plan.make_core(name, sc, args.run_id, args.out if spec.records_all else None)
         stepper = Stepper(core, spec, sc.n_ticks, TICK_S)
-        with ZenohBus("client", args.endpoint) as bus:
+        with ZenohBus(os.environ.get("THERMALSIM_ZENOH_MODE", "client"), args.endpoint) as bus:
             runner = ServiceRunner(stepper, plan, bus, Topics(args.run_id), args.input_timeout)
             runner.handshake()
-            status = runner.loop()
+            profile_dir = os.environ.get("THERMALSIM_PROFILE_DIR")   # developer aid: cProfile each service
+            if profile_dir:
+                import cProfile
+                prof = cProfile.Profile()
+                status = prof.runcall(runner.loop)
+                prof.dump_stats(os.path.join(profile_dir, f"{name}.prof"))
+            else:
+                status = runner.loop()
             code = int(ExitCode.OK) if status == "complete" else int(ExitCode.PEER_LOST)
     except _Interrupted as exc:
         log.warning("%s: interrupted by %s", name, exc)
