@@ -171,3 +171,24 @@ def test_causality_doc_table_is_generated_from_the_declarations():
     assert begin in text and end in text
     block = text.split(begin, 1)[1].split(end, 1)[0].strip()
     assert block == gen_docs.causality_table().strip(), "docs/causality.md is stale: run python tools/gen_docs.py"
+
+
+def test_observers_see_every_message_as_it_streams(make_scenario, tmp_path):
+    """The in-process observer hook: (topic suffix, message) for every message, in order; the
+    energy accumulated while the run streams equals the recording's."""
+    sc = load_scenario(make_scenario("obs", hours=1.0, controller="reactive", spot=True))
+    seen: list[tuple[str, int]] = []
+    energy = [0.0]
+
+    def watch(topic, msg):
+        seen.append((topic, msg.tick))
+        if topic == "plant/ahu":
+            energy[0] += msg.power_kw * 30 / 3600
+
+    path = run_inprocess(sc, tmp_path / "run.mcap", progress=False, observers=[watch])
+    run = load_run(path)
+    recorded = [m for m in read_recording(path)[0]]
+    assert len(seen) == len(recorded)                                   # every recorded message, once
+    assert energy[0] == pytest.approx(float(run.power_kw.sum()) * 30 / 3600, rel=1e-12)
+    ticks_of_ahu = [k for t, k in seen if t == "plant/ahu"]
+    assert ticks_of_ahu == sorted(ticks_of_ahu) == list(range(120))    # in simulated-time order per topic

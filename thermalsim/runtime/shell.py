@@ -326,6 +326,7 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
     signal.signal(signal.SIGINT, _on_signal)
     status, code = "aborted", int(ExitCode.FAULT)
     stepper: Stepper | None = None
+    cpu_ready = _cpu_s()
     try:
         sc = load_scenario(args.scenario)
         plan = build_plan(sc, args.run_id)
@@ -335,6 +336,7 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
         with ZenohBus(os.environ.get("THERMALSIM_ZENOH_MODE", "client"), args.endpoint) as bus:
             runner = ServiceRunner(stepper, plan, bus, Topics(args.run_id), args.input_timeout)
             runner.handshake()
+            cpu_ready = _cpu_s()
             profile_dir = os.environ.get("THERMALSIM_PROFILE_DIR")   # developer aid: cProfile each service
             if profile_dir:
                 import cProfile
@@ -363,8 +365,14 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
             except Exception:
                 log.exception("%s: error while finishing", name)
         ru = resource.getrusage(resource.RUSAGE_SELF)
-        log.info("%s: exit %d (%s); CPU %.2f s user + %.2f s system", name, code, status, ru.ru_utime, ru.ru_stime)
+        log.info("%s: exit %d (%s); CPU %.2f s user + %.2f s system, %.2f s of it after start-up", name, code,
+                 status, ru.ru_utime, ru.ru_stime, _cpu_s() - cpu_ready)
     return code
+
+
+def _cpu_s() -> float:
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    return ru.ru_utime + ru.ru_stime
 
 
 if __name__ == "__main__":
