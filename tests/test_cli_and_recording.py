@@ -28,7 +28,7 @@ def test_help_lists_commands(capsys):
 def test_full_bundled_day_in_process(name, tmp_path):
     sc = load_scenario(name)
     if sc.season == "summer":
-        # the paper's summer schedule over-cools (DESIGN.md §7.3), so no fan would ever run;
+        # the paper's summer schedule over-cools (docs/pitfalls.md §3), so no fan would ever run;
         # the original code's 24-h u = 30 degC schedule makes the rooms warm enough for SPOT fans
         sc = dataclasses.replace(sc, controller="schedule-original")
     path = run_inprocess(sc, tmp_path / "run.mcap", progress=False)

@@ -1,4 +1,4 @@
-"""Physics against hand-derived results (DESIGN.md §2; paper Eqs. 1, 4-8, 10, 11)."""
+"""Physics against hand-derived results (docs/physics.md; paper Eqs. 1, 4-8, 10, 11)."""
 from __future__ import annotations
 
 import numpy as np
@@ -80,7 +80,7 @@ def test_two_region_without_heater_matches_single_region_at_steady_state():
 
 
 def test_conserving_form_is_step_independent_literal_is_not():
-    """DESIGN.md §7.1: Eq. 7 as printed scales with tau; the ODE form converges."""
+    """docs/pitfalls.md §1: Eq. 7 as printed scales with tau; the ODE form converges."""
     def run(form: str, tau: int) -> RoomState:
         s = RoomState(np.array([20.0]), np.array([2.0]), np.array([20.0]))
         for _ in range(3600 // tau):

@@ -1,7 +1,7 @@
 """Building description: zones, rooms, per-room parameters and equipment limits, from TOML.
 
 The default building is the paper's test building (§4.1): one AHU, one zone with one VAV box
-and five rooms, the zone flow split equally between the rooms. Limits from DESIGN.md §2.
+and five rooms, the zone flow split equally between the rooms. Limits from docs/pitfalls.md (parameters the paper leaves to the original code).
 """
 from __future__ import annotations
 
@@ -36,13 +36,13 @@ class Zone:
     id: str
     room_ids: tuple[str, ...]
     damper: DamperMode = "equal-split"
-    min_flow_occupied_m3_s: float = 0.236   # DESIGN.md §2: zone flow >= 0.236 when any room occupied
-    max_flow_m3_s: float = 4.0              # DESIGN.md §2
+    min_flow_occupied_m3_s: float = 0.236   # zone flow >= 0.236 when any room occupied (docs/pitfalls.md)
+    max_flow_m3_s: float = 4.0              # docs/pitfalls.md
 
 
 @dataclass(frozen=True)
 class AhuLimits:
-    """Equipment limits of the AHU (DESIGN.md §2, original MPC)."""
+    """Equipment limits of the AHU (original MPC, docs/pitfalls.md)."""
 
     supply_temp_min_c: float = 12.0
     supply_temp_max_c: float = 35.0
@@ -57,7 +57,7 @@ class Building:
     room_params: tuple[PhysicalParams, ...]     # one per room, in room order
     ahu_params: PhysicalParams                  # AHU-level constants (rho, sigma, eta, k_f)
     ahu: AhuLimits = field(default_factory=AhuLimits)
-    room_temp_min_c: float = 18.0               # DESIGN.md §2, all regions, always
+    room_temp_min_c: float = 18.0               # all regions, always (docs/pitfalls.md)
     room_temp_max_c: float = 28.0
     source: str = "<built-in>"
 

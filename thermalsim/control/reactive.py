@@ -8,9 +8,9 @@ The VAV serves a room only while its *measured* occupancy says someone is there:
   temperature T_oc against the middle of the comfort band,
       v = clip(v_min_room + k_v * |T_mid - T_oc|, v_min_room, v_max_room)
   when T_oc is on the side the AHU can correct (below the band middle in winter, above in
-  summer), else v_min_room; v_min_room = zone minimum 0.236 m^3/s / n_r (DESIGN.md §2).
+  summer), else v_min_room; v_min_room = zone minimum 0.236 m^3/s / n_r (docs/pitfalls.md).
 * inactive room: zero flow (setback) unless its temperature is outside the setback limits
-  18..28 degC (DESIGN.md §2 room limits), then v_min_room towards the limit.
+  18..28 degC (room limits, docs/pitfalls.md), then v_min_room towards the limit.
 * supply temperature: heating value 30 degC in winter (the original code's value), cooling
   value 15 degC in summer (the paper's schedule value); r = 0.8 as the schedule.
 * k_v = 0.2 m^3/s per K, v_max_room = zone maximum / n_r.

@@ -1,15 +1,15 @@
 """Schedule-based control (paper §3.1) and the original ThermalSim code's default schedule.
 
 ``paper``: HVAC on 09:00-18:00 local, off otherwise; u = 15 degC (summer) / 20 degC (winter),
-r = 0.8, v = 0.236 m^3/s into each room (the paper's v is per room, DESIGN.md §2). Off means
-zero flow (no AHU power). DESIGN.md §7.3: as specified it cannot meet either comfort band.
+r = 0.8, v = 0.236 m^3/s into each room (the paper's v is per room, paper §3.1). Off means
+zero flow (no AHU power). docs/pitfalls.md §3: as specified it cannot meet either comfort band.
 
 ``original``: the original code's default - 24 h at u = 30 degC, 0.05 m^3/s per zone
 (split equally between the zone's rooms), r = 0.8.
 
 ``setback``: the paper's schedule during 09-18 h, and outside those hours the set-back the
 paper's introduction describes ("a set back temperature during non-working hours"): the rooms
-are held inside the room limits (18..28 degC, DESIGN.md §2) with a margin of 0.5 K by a
+are held inside the room limits (18..28 degC, docs/pitfalls.md) with a margin of 0.5 K by a
 proportional flow at u = 30 degC (heating) or 15 degC (cooling), zero flow otherwise. This is
 the schedule that respects the same limits the MPC must respect, for a fair energy comparison.
 """

@@ -1,7 +1,7 @@
 """Export a recording as a JSON-encoded MCAP that Foxglove / Lichtblick can open.
 
 msgpack is a registered MCAP message encoding, but those viewers do not decode it
-(DESIGN.md §1); this writes the same channels with ``message_encoding = "json"`` under the
+(docs/architecture.md); this writes the same channels with ``message_encoding = "json"`` under the
 same JSON Schemas, timestamps and metadata.
 """
 from __future__ import annotations
