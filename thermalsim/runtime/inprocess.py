@@ -79,6 +79,9 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
         while True:
             progressed = False
             for st in steppers:
+                if not st.fresh and st.granted == grant:
+                    continue                 # nothing new for it since it last stopped
+                st.granted = grant
                 before = (st.next_tick, st.released)
                 for topic, msg in st.advance(grant):
                     route(topic, msg)

@@ -48,6 +48,10 @@ class Stepper:
         self._outputs = {o.topic for o in spec.outputs}
         self._inputs = {i.topic for i in spec.inputs}
         self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
+        #: something arrived since ``advance`` last stopped for want of inputs
+        self.fresh = True
+        #: the grant it last advanced to (a driver's bookkeeping)
+        self.granted = -1
 
     @property
     def done(self) -> bool:
@@ -60,6 +64,7 @@ class Stepper:
         tick = msg.tick
         if tick >= self.n_ticks:
             raise Rejected(f"tick {tick} is beyond the run's last tick {self.n_ticks - 1}")
+        self.fresh = True
         if self.records_all:
             self._record(topic, msg, raw)
             return
@@ -122,6 +127,7 @@ class Stepper:
         """Run every tick below ``until`` whose inputs are in; return what the core published."""
         out: list[Outbound] = []
         limit = min(until, self.n_ticks)
+        self.fresh = False
         while self.next_tick < limit:
             k = self.next_tick
             if not self.released:
