@@ -20,7 +20,6 @@ from importlib import metadata as im
 from pathlib import Path
 
 from thermalsim.protocols.messages import PROTOCOL_VERSION
-from thermalsim.recording.writer import McapRecorder
 from thermalsim.runtime.core import Outbound, RecorderCore, ServiceContext, TickInputs
 from thermalsim.runtime.declare import ServiceSpec, service_spec
 from thermalsim.runtime.stepper import Record
@@ -50,6 +49,8 @@ class LoggerCore(RecorderCore):
         super().__init__(ctx, spec)
         if ctx.out_path is None:
             raise ValueError(f"{ctx.name}: a recorder needs an output path (--out)")
+        from thermalsim.recording.writer import McapRecorder    # imported to record, not to declare
+
         scenario = ctx.scenario
         self.sc = scenario
         self.root = f"thermalsim/{ctx.run_id}"

@@ -13,16 +13,17 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from thermalsim.occupancy.injector import OccupancyInjector, build_assignment, eligible_actuals
-from thermalsim.occupancy.pool import OccupancyPool, build_default_pool
 from thermalsim.protocols import OccupancyActual, OccupancyDayPlan, OccupancyForecast
 from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore
 from thermalsim.runtime.declare import EVERY_TICK, Every, Output, ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
+
+if TYPE_CHECKING:    # the occupancy package is imported when a core is built, not to declare one
+    from thermalsim.occupancy.pool import OccupancyPool
 
 log = logging.getLogger(__name__)
 
@@ -32,6 +33,8 @@ PAPER_ERROR_LEVELS_PCT = (5.0, 10.0, 15.0, 20.0)
 
 def scenario_pool(sc: Scenario) -> OccupancyPool:
     """The pool a scenario draws from (real strings of the source + calibrated generated ones)."""
+    from thermalsim.occupancy.pool import OccupancyPool, build_default_pool
+
     if sc.occupancy_source == "bundled":
         return build_default_pool(n_generated_per_source=sc.occupancy_pool_generated // 2, cache_dir=CACHE_DIR)
     from thermalsim.occupancy.datasets import load_generic_csv
@@ -59,6 +62,8 @@ class OccupancyCore(ServiceCore):
         ))
 
     def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        from thermalsim.occupancy.injector import OccupancyInjector, build_assignment, eligible_actuals
+
         super().__init__(ctx, spec)
         scenario = ctx.scenario
         self.sc = scenario

@@ -15,8 +15,6 @@ from thermalsim.protocols import WeatherActual, WeatherForecast
 from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore
 from thermalsim.runtime.declare import EVERY_TICK, Every, Output, ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S
-from thermalsim.weather import bundled_weather, forecast_means, temperature_at_ticks
-from thermalsim.weather.forecast_error import apply_forecast_error, forecast_error_rng
 
 
 class WeatherCore(ServiceCore):
@@ -33,6 +31,8 @@ class WeatherCore(ServiceCore):
         ))
 
     def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        from thermalsim.weather import bundled_weather, forecast_means, temperature_at_ticks
+
         super().__init__(ctx, spec)
         scenario = ctx.scenario
         self.sc = scenario
@@ -55,6 +55,8 @@ class WeatherCore(ServiceCore):
         if level != "none":
             # BOPTEST: the error path is regenerated each hour, seeded by seed + the hour's time
             t_s = tick * TICK_S
+            from thermalsim.weather.forecast_error import apply_forecast_error, forecast_error_rng
+
             rng = forecast_error_rng(self.sc.seed, t_s)
             values = apply_forecast_error(values, level, rng, step_s=self.step_s, start_offset_s=t_s % 3600)
         return values

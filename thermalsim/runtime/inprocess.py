@@ -51,6 +51,11 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     steppers = [Stepper(plan.make_core(name, sc, run_id, out_path if plan.spec(name).records_all else None),
                         plan.spec(name), n, TICK_S) for name in plan.names]
     recorders = [st for st in steppers if st.records_all]
+    if not recorders:
+        for st in steppers:
+            st.finish("aborted", "no recorder")
+        raise ValueError(f"{plan.table_path}: the services table has no recorder (a row whose core declares "
+                         f"records_all, like the logger); a run must be recorded")
     watchers = tuple(observers)
     readers: dict[str, list[Stepper]] = {}
     for topic in graph.outputs:
@@ -115,6 +120,6 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                     raise
     path = next((st.core.result_path for st in recorders if isinstance(st.core, RecorderCore)), None)
     if path is None:
-        raise RuntimeError("the run has no recorder (no service declares records_all)")
+        raise RuntimeError(f"the recorder {recorders[0].name!r} reported no recording")
     log.info("recording %s (%s)", path, status)
     return path
