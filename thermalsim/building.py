@@ -75,10 +75,9 @@ class Building:
 
     def stacked_params(self) -> PhysicalParams:
         """Per-room parameters as one PhysicalParams whose fields are arrays (n_rooms,)."""
-        return PhysicalParams(**{
-            f.name: np.array([getattr(p, f.name) for p in self.room_params], dtype=float)  # type: ignore[misc]
-            for f in fields(PhysicalParams)
-        })
+        stacked: dict[str, Any] = {f.name: np.array([getattr(p, f.name) for p in self.room_params], dtype=float)
+                                   for f in fields(PhysicalParams)}
+        return PhysicalParams(**stacked)
 
     def room_flows_from_zone_flows(self, zone_flow_m3_s: np.ndarray) -> np.ndarray:
         """Equal split of each zone's flow between its rooms [m^3/s], shape (n_rooms,)."""

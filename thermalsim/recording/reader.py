@@ -147,7 +147,7 @@ def load_run(path: str | Path) -> RunData:
         cls = types.get(m.schema)
         if cls is None:
             continue
-        msg = decode(m.data, cls)
+        msg: Any = decode(m.data, cls)
         k = msg.tick
         if k >= n_ticks:
             continue

@@ -45,7 +45,7 @@ class McapRecorder:
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
 
-    def _channel(self, topic: str, msg_type: type) -> int:
+    def _channel(self, topic: str, msg_type: Any) -> int:
         cid = self._channels.get(topic)
         if cid is not None:
             return cid
@@ -61,7 +61,7 @@ class McapRecorder:
         self._channels[topic] = cid
         return cid
 
-    def write(self, topic: str, msg_type: type, payload: bytes, sim_time_s: float) -> None:
+    def write(self, topic: str, msg_type: Any, payload: bytes, sim_time_s: float) -> None:
         cid = self._channel(topic, msg_type)
         seq = self._seq.get(cid, 0)
         self._seq[cid] = seq + 1
@@ -69,7 +69,7 @@ class McapRecorder:
         self._writer.add_message(channel_id=cid, log_time=t_ns, data=payload, publish_time=t_ns, sequence=seq)
         self.n_messages += 1
 
-    def write_many(self, records: Iterable[tuple[str, type, bytes, float]]) -> None:
+    def write_many(self, records: Iterable[tuple[str, Any, bytes, float]]) -> None:
         """Write several messages (e.g. one tick's) - the same bytes as ``write`` one by one.
 
         The mcap writer serialises each message through several Python calls; here the
@@ -93,7 +93,7 @@ class McapRecorder:
         counts = stats.channel_message_counts
         for topic, msg_type, payload, sim_time_s in records:
             cid = self._channel(topic, msg_type)
-            chunk = w._Writer__chunk_builder           # a finalised chunk is replaced by reset(), not swapped
+            chunk = getattr(w, "_Writer__chunk_builder")  # a finalised chunk is reset(), not swapped: re-read
             seq = self._seq.get(cid, 0)
             self._seq[cid] = seq + 1
             t_ns = int(round(sim_time_s * NS_PER_S))
