@@ -166,11 +166,12 @@ def test_causality_doc_table_is_generated_from_the_declarations():
         import gen_docs
     finally:
         sys.path.pop(0)
-    text = (DOCS / "causality.md").read_text()
     begin, end = gen_docs.BEGIN, gen_docs.END
-    assert begin in text and end in text
-    block = text.split(begin, 1)[1].split(end, 1)[0].strip()
-    assert block == gen_docs.causality_table().strip(), "docs/causality.md is stale: run python tools/gen_docs.py"
+    for doc, table in (("causality.md", gen_docs.causality_table()), ("architecture.md", gen_docs.services_table())):
+        text = (DOCS / doc).read_text()
+        assert begin in text and end in text, doc
+        block = text.split(begin, 1)[1].split(end, 1)[0].strip()
+        assert block == table.strip(), f"docs/{doc} is stale: run python tools/gen_docs.py"
 
 
 def test_observers_see_every_message_as_it_streams(make_scenario, tmp_path):
