@@ -95,7 +95,7 @@ class Progress(Header):
 
     SCHEMA_NAME = "thermalsim.Progress"
     SCHEMA_VERSION = 1
-    waiting_for: tuple[str, ...] = F(description="topic suffixes of missing next-tick inputs")
+    waiting_for: str = F(description="topic suffixes of missing next-tick inputs, comma-separated ('' if none)")
     blocked_s: float = F("s", 0.0, None, "wall-clock seconds blocked on them (diagnostics only)")
 
 

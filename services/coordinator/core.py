@@ -104,9 +104,9 @@ class Coordinator:
                 if msg.source == parts[1]:
                     self.done_through[msg.source] = max(self.done_through[msg.source], msg.tick)
                     if msg.waiting_for:
-                        self.waiting[msg.source] = msg.waiting_for
+                        self.waiting[msg.source] = tuple(t.split("@", 1)[0] for t in msg.waiting_for.split(","))
                         log.info("%s blocked %.1f s at tick %d waiting for %s", msg.source, msg.blocked_s,
-                                 msg.tick + 1, ", ".join(msg.waiting_for))
+                                 msg.tick + 1, msg.waiting_for)
                     else:
                         self.waiting.pop(msg.source, None)
             elif parts[2] == "error":

@@ -214,7 +214,7 @@ class ServiceRunner:
         self.reported = max(self.reported, tick)
         self.publish(f"svc/{self.name}/progress", Progress(
             run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.name,
-            waiting_for=tuple(w[:200] for w in waiting[:20]), blocked_s=round(blocked_s, 3)))
+            waiting_for=",".join(waiting)[:2000], blocked_s=round(blocked_s, 3)))
 
     def loop(self) -> str:
         """Step in the main thread over the queue (long steps) or in the receive thread."""
