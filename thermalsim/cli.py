@@ -96,6 +96,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             if res.mcap_path:
                 print(f"partial recording: {res.mcap_path}", file=sys.stderr)
             return res.exit_code
+        if res.mcap_path is None:
+            print("run failed: no recording was written", file=sys.stderr)
+            return 1
         mcap, code = res.mcap_path, 0
         print(f"{len(res.processes)} processes, {res.wall_s:.1f} s wall")
     print(f"recording   {mcap}")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from thermalsim.outputs import OutputError, ensure_dir
 from thermalsim.scenario import Scenario
@@ -70,7 +70,7 @@ def preflight(sc: Scenario, out_dir: str | os.PathLike, *, create_output: bool,
     existed = Path(out_dir).is_dir()
     out = check_output_folder(out_dir, create=create_output)
     emit(f"output      {out} ({'writable' if existed or create_output else 'does not exist yet; can be created'})")
-    weather = make_core("weather", sc, sc.run_id)
+    weather: Any = make_core("weather", sc, sc.run_id)
     first, last = weather.weather.first_time, weather.weather.last_time
     horizon_h = sc.horizon_steps * sc.decision_period_ticks * 30 / 3600
     emit(f"weather     {sc.weather_source}: covers the run and a {horizon_h:g}-h forecast horizon "

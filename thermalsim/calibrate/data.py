@@ -92,7 +92,7 @@ class CalibrationData:
         """Number of scored samples (every sample of a run except its initial one)."""
         return int(np.sum(np.maximum(self.end - self.start - 1, 0)))
 
-    def subset(self, days: Sequence[int]) -> "CalibrationData":
+    def subset(self, days: Sequence[int] | np.ndarray) -> "CalibrationData":
         """The same data restricted to the days with these indices (in this order)."""
         idx = np.asarray(days, dtype=int)
         arrays = {f: getattr(self, f)[idx] for f in ("t_room_c", "t_out_c", "heating_x", "drive_c", "solar_kw_m2",
@@ -258,7 +258,7 @@ def _parse_timestamps(df: pd.DataFrame, m: CsvMapping) -> tuple[pd.DatetimeIndex
                 "set csv.time_step_s (--time-step-s) to the file's sampling step", what="column")
         m = dataclasses.replace(m, time_step_s=float(detected))
         log.info("%s: sampling step %d s detected (median of %d timestamp steps)", m.path, detected, d.size)
-    step = int(round(m.time_step_s))
+    step = int(round(float(m.time_step_s or detected)))
     if detected >= 2 * step and detected % step == 0:
         raise CalibrationDataError(
             m.path, col,
@@ -339,7 +339,7 @@ def load_series(mapping: CsvMapping, *, min_days: int = 2) -> CalibrationData:
     log.info("%s: %d rows, mapping %s", m.path, len(df), m.source)
     declared = m.time_step_s is not None
     idx, m = _parse_timestamps(df, m)
-    step = int(round(m.time_step_s))  # resolved (declared or detected) by _parse_timestamps
+    step = int(round(float(m.time_step_s or 0.0)))  # resolved (declared or detected) by _parse_timestamps
     secs = np.asarray(idx.values.astype("datetime64[s]").astype(np.int64))
     # regular grid from the first to the last timestamp; rows missing from the file become NaN
     pos = (secs - secs[0]) // step
@@ -365,12 +365,12 @@ def load_series(mapping: CsvMapping, *, min_days: int = 2) -> CalibrationData:
         v = column(c)
         series[c] = to_kw(v, h.unit) if h.kind == "power" else to_celsius(v, h.unit)
     if m.solar is not None and m.solar_enabled:
-        s = to_kw_m2(column(m.solar.column), m.solar.unit)
-        neg = np.flatnonzero(s < -1e-9)
+        solar = to_kw_m2(column(m.solar.column), m.solar.unit)
+        neg = np.flatnonzero(solar < -1e-9)
         if neg.size:
             raise CalibrationDataError(m.path, m.solar.column, f"{neg.size} negative irradiance value(s)",
                                        lines=lines[neg][lines[neg] > 0])
-        series[m.solar.column] = s
+        series[m.solar.column] = solar
     if m.occupancy is not None:
         o = to_fraction(column(m.occupancy.column), m.occupancy.unit)
         out = np.flatnonzero((o < 0) | (o > 1))

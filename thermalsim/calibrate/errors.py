@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 
 
 def format_lines(lines: Sequence[int], limit: int = 8) -> str:
@@ -28,7 +28,7 @@ class CalibrationDataError(ValueError):
     what : "column" (a CSV column) or "field" (a mapping field or CLI option)
     """
 
-    def __init__(self, path: str | Path | None, column: str, reason: str, lines: Sequence[int] = (),
+    def __init__(self, path: str | Path | None, column: str, reason: str, lines: Iterable[int] = (),
                  what: str = "column") -> None:
         self.path = str(path) if path is not None else "<memory>"
         self.column = column

@@ -249,7 +249,7 @@ def _fit_once(spec: ModelSpec, data: CalibrationData, x0: np.ndarray, lb: np.nda
 
 
 def fit(
-    data: CalibrationData, spec: ModelSpec, *, x0: Sequence[float] | None = None,
+    data: CalibrationData, spec: ModelSpec, *, x0: Sequence[float] | np.ndarray | None = None,
     start_capacities_kj_k: Sequence[float] = DEFAULT_START_CAPACITIES_KJ_K, max_rel_se: float = 0.5,
     max_nfev: int | None = 2000, uncertainty: bool = True,
 ) -> FitResult:

@@ -70,7 +70,8 @@ def _dates(t: Mapping[str, Any], path: str) -> list[dt.date]:
     if not isinstance(start, dt.date) or not isinstance(count, int) or count < 1:
         raise ConfigError(path, "campaign.dates", "give 'dates = [...]' or 'first_date' and 'n_days'")
     weekdays = t.get("weekdays_only", True)
-    out, d = [], start
+    out: list[dt.date] = []
+    d = start
     while len(out) < count:
         if not weekdays or d.weekday() < 5:
             out.append(d)

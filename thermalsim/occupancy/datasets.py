@@ -183,7 +183,7 @@ def _open_text(path: PathLike):
     # utf-8-sig: a spreadsheet's byte-order mark must not become part of the first header
     if isinstance(path, (str, os.PathLike)):
         return open(path, "r", encoding="utf-8-sig", newline="")
-    return path.open("r", encoding="utf-8-sig", newline="")
+    return path.open("r", encoding="utf-8-sig", newline="")  # type: ignore[call-overload]  # Traversable.open takes open()'s keywords
 
 
 def _read_head(path: PathLike, n: int = 4096) -> bytes:

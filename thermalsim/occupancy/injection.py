@@ -208,7 +208,7 @@ def candidates(
 
 def candidate_counts(
     distances: np.ndarray,
-    indices: Sequence[int],
+    indices: Sequence[int] | np.ndarray,
     error_levels_pct: Sequence[float] = PAPER_ERROR_LEVELS_PCT[1:],
     tolerance_pct: float = DEFAULT_TOLERANCE_PCT,
 ) -> np.ndarray:

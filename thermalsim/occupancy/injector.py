@@ -236,7 +236,7 @@ def eligible_actuals(
     error_levels_pct: Sequence[float] = PAPER_ERROR_LEVELS_PCT,
     n_patterns: int = PAPER_N_PATTERNS,
     tolerance_pct: float = DEFAULT_TOLERANCE_PCT,
-    indices: Sequence[int] | None = None,
+    indices: Sequence[int] | np.ndarray | None = None,
 ) -> np.ndarray:
     """Real weekday strings that have ``n_patterns`` candidates at every error level.
 
@@ -276,7 +276,7 @@ def build_assignment(
     tolerance_pct: float = DEFAULT_TOLERANCE_PCT,
     n_patterns: int = PAPER_N_PATTERNS,
     lookahead_days: int = 1,
-    actual_indices: Sequence[int] | None = None,
+    actual_indices: Sequence[int] | np.ndarray | None = None,
     replace: bool = False,
 ) -> Assignment:
     """Actual and erroneous predicted occupancy for every room and simulated day.

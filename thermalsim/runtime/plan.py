@@ -179,3 +179,9 @@ def build_plan(sc: Scenario, run_id: str | None = None) -> Plan:
     except GraphError as exc:
         raise ConfigError(path, "services", str(exc)) from None
     return Plan(rows=rows, graph=graph, table_path=str(path))
+
+
+def make_core(name: str, sc: Scenario, run_id: str, out_path: str | Path | None = None) -> ServiceCore:
+    """The core of service ``name`` of a scenario's run (the services table expanded and its
+    graph checked first): for tools that need one core, e.g. the pre-flight checks."""
+    return build_plan(sc, run_id).make_core(name, sc, run_id, out_path)

@@ -33,7 +33,7 @@ import os
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Union
+from typing import TYPE_CHECKING, Any, Union
 
 import numpy as np
 
@@ -106,7 +106,7 @@ class WeatherGapError(ValueError):
             f"or another weather file")
 
 
-def _fmt(t: np.datetime64) -> str:
+def _fmt(t: Any) -> str:
     return str(np.datetime64(t, "m")).replace("T", " ")
 
 

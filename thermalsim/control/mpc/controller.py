@@ -119,7 +119,7 @@ def problem_from_observation(ctx: ControllerContext, obs: Observation, *, spot_a
 
 def shift_plan(plan: Plan, steps: int = 1) -> Plan:
     """The plan moved ``steps`` intervals forward, the last interval repeated (warm start)."""
-    def sh(a: np.ndarray | None) -> np.ndarray | None:
+    def sh(a: np.ndarray | None) -> Any:
         if a is None:
             return None
         a = np.asarray(a, dtype=float)
@@ -171,6 +171,7 @@ class MpcController:
         self.solve_times_s.append(time.perf_counter() - t0)
         if err is not None:
             return self._fallback(obs, pb, err)
+        assert res is not None          # err is None only after a solve returned
         self.last_result = res
         self._plan = res.plan
         note = f"scp {res.iterations} it, {res.wall_s * 1e3:.0f} ms" + ("" if res.status == "ok" else f" ({res.status})")

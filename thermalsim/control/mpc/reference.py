@@ -107,8 +107,8 @@ class IpoptReference:
             mp = interval_map(np.zeros((n, h)), tex[None, :], occ, pb.params(), n_sub=pb.n_sub, tau_s=pb.tau_s)
             cols = [ca.DM.zeros(n, 1)]
             for k in range(h):
-                cols.append(ca.DM(mp.b_n[:, k]) * cols[-1] + ca.DM(mp.l_s[:, k]) * S[:, k])
-            ds = ca.horzcat(*cols)
+                cols.append(ca.DM(mp.b_n[:, k]) * cols[-1] + ca.DM(mp.l_s[:, k]) * S[:, k])  # type: ignore[arg-type]
+            ds = ca.horzcat(*cols)  # type: ignore[assignment]
         for e in (0, 1):
             lo, hi = pb.comfort_bounds_at(e)
             y_lo = t_oc[:, e:h + e] - ds[:, e:h + e] - W / P1
@@ -130,7 +130,7 @@ class IpoptReference:
         for z, chans in enumerate(pb.zone_channels):
             if len(chans) > 1:
                 zf = sum(V[c, :] for c in chans)
-                g.append(zf.T)
+                g.append(zf.T)  # type: ignore[union-attr]
                 lbg.append(pb.zone_min_flow_occupied_m3_s[z] * zocc[z])
                 ubg.append(np.full(h, pb.zone_max_flow_m3_s[z]))
         vt = ca.sum1(V)                                                      # 1 x H
@@ -163,7 +163,7 @@ class IpoptReference:
                 "ipopt.mu_strategy": "adaptive", "ipopt.sb": "yes"}
         opts.update(ipopt_options or {})
         self.nlp = {"x": x, "f": obj, "g": gg}
-        self.solver = ca.nlpsol("mpc_ipopt", "ipopt", self.nlp, opts)
+        self.solver = ca.nlpsol("mpc_ipopt", "ipopt", self.nlp, opts)  # type: ignore[arg-type]
 
     def _unpack(self, xv: np.ndarray) -> list[np.ndarray]:
         out, i = [], 0
