@@ -26,13 +26,6 @@ from thermalsim.scenario import Scenario
 
 log = logging.getLogger("thermalsim.launch")
 
-#: Zenoh's internal runtimes (rx, tx, acceptor, network) handed over to one runtime of two
-#: worker threads: a co-simulation process moves a few small messages per tick, and fewer
-#: threads mean fewer context switches (measured: about 13 % less CPU per run than Zenoh's
-#: default of six threads; docs/architecture.md). Two workers, not one, so that a publication
-#: from a receive callback never waits on the thread it occupies. Set ZENOH_RUNTIME to override.
-ZENOH_RUNTIME = "(rx: (handover: app), tx: (handover: app), acc: (handover: app), net: (handover: app), " \
-                "app: (worker_threads: 2))"
 
 
 @dataclass
@@ -99,7 +92,6 @@ class Launcher:
     def _spawn(self, name: str, argv: list[str], log_path: Path | None) -> subprocess.Popen:
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
-        env.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
         stderr = open(log_path, "w") if log_path else None
         proc = subprocess.Popen([sys.executable, *argv], stdin=subprocess.DEVNULL,
                                 stdout=stderr if stderr else None, stderr=stderr if stderr else None, env=env)
