@@ -128,7 +128,7 @@ def cold_rooms(facts: RunFacts, hours: tuple[int, int] = (9, 18)) -> Iterator[tu
         if hours[0] * 3600 <= (tick * TICK_S) % 86400 < hours[1] * 3600:
             yield "plant/rooms", encode(RoomStates(
                 **_hdr(facts, tick, "plant"), room_ids=facts.room_ids, t_oc_c=(15.0,) * n, t_un_c=(15.0,) * n,
-                t_base_c=(15.0,) * n, delta_k=(0.0,) * n, t_return_c=15.0, model="two-region-conserving"))
+                t_return_c=15.0))
 
 
 def mixed_keys(facts: RunFacts) -> Iterator[tuple[str, bytes]]:
