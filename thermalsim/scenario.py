@@ -282,10 +282,12 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         accepted = f"accepted: {sorted(spec.options)}" if spec.options else "it takes no options"
         raise ConfigError(path, f"controller.options.{bad[0]}",
                           f"controller {kind!r} has no option {bad[0]!r} ({accepted})")
-    for name, value in options.items() if spec.option_error else ():
-        reason = spec.option_error(name, value)
-        if reason:
-            raise ConfigError(path, f"controller.options.{name}", reason)
+    check_option = spec.option_error
+    if check_option is not None:
+        for name, value in options.items():
+            reason = check_option(name, value)
+            if reason:
+                raise ConfigError(path, f"controller.options.{name}", reason)
     period_s = _val(ct, "decision_period_s", int, path, "controller.decision_period_s", 600)
     if period_s != 600:
         # the forecast rule (20 samples per interval) and the MPC's composed model are 10-min

@@ -120,7 +120,7 @@ def problem_from_observation(ctx: ControllerContext, obs: Observation, *, spot_a
 
 def shift_plan(plan: Plan, steps: int = 1) -> Plan:
     """The plan moved ``steps`` intervals forward, the last interval repeated (warm start)."""
-    def sh(a: np.ndarray | None) -> np.ndarray | None:
+    def sh(a: np.ndarray | None) -> Any:
         if a is None:
             return None
         a = np.asarray(a, dtype=float)
@@ -216,7 +216,7 @@ class MpcController:
         polish_first = bool(opts.get("scp_polish_first", True))
         if self.solver_kind == "lp":
             from thermalsim.control.mpc.scp import ScpOptions
-            self._scp_options = ScpOptions(time_budget_s=budget, max_iter=max_iter, polish_first=polish_first,
+            self._scp_options: Any = ScpOptions(time_budget_s=budget, max_iter=max_iter, polish_first=polish_first,
                                            max_lps=int(opts.get("scp_max_lps", 100)),
                                            lp_iteration_limit=int(opts.get("lp_iteration_limit", 20000)),
                                            assembly=str(opts.get("scp_assembly", "numpy")))

@@ -257,7 +257,7 @@ class LpLayout:
         rc = np.asarray(room_channel)
         g: list[tuple[str, np.ndarray, np.ndarray]] = []
 
-        def add(name: str, rows: np.ndarray, cols: np.ndarray) -> None:
+        def add(name: str, rows: np.ndarray, cols: np.ndarray | None) -> None:
             rows, cols = np.broadcast_arrays(np.asarray(rows), np.asarray(cols))
             g.append((name, rows.ravel().astype(np.int64), cols.ravel().astype(np.int64)))
 
@@ -337,7 +337,7 @@ class LpLayout:
             "heat.V": np.broadcast_to(-x.g_heat * x.du_bar, (nc, h)),
             "cool.q": np.ones(h), "cool.u": x.g_cool * x.v_bar_total, "cool.m": -x.g_cool * x.v_bar_total,
             "cool.V": np.broadcast_to(x.g_cool * x.du_bar, (nc, h)),
-            "zone.V": None,
+            "zone.V": None,  # type: ignore[dict-item]   # filled per zone below
         }
         if self.fan_tangent_rows:
             v.update({"fan.p": np.ones((h, nt)), "fan.V": np.broadcast_to(-2.0 * x.k_fan * x.v_tangent, (nc, h, nt))})
@@ -401,6 +401,7 @@ class LpLayout:
             col_hi[c[name]] = x.comfort_slack_ub[i]
             cost[c[name]] = x.comfort_slack_cost[i]
         if self.merged_limits:
+            assert x.limit_slack_ub is not None and x.limit_slack_cost is not None   # merged limits carry them
             for i, name in enumerate(("sll", "slh")):
                 col_lo[c[name]] = 0.0
                 col_hi[c[name]] = x.limit_slack_ub[i]
@@ -427,6 +428,7 @@ class LpLayout:
         if not self.merged_limits:
             row_lo[r["lLo"]] = x.limit_lo
             row_hi[r["lHi"]] = x.limit_hi
+        assert self.a_start is not None and self.a_index is not None   # built with the layout
         return HighsLpArrays(offset=offset, col_cost=cost, col_lower=col_lo, col_upper=col_hi, row_lower=row_lo, row_upper=row_hi,
                              a_start=self.a_start, a_index=self.a_index, a_value=a_value)
 

@@ -50,7 +50,7 @@ def mpc_option_error(name: str, value: object) -> str | None:
         ok_type = isinstance(value, int) if kind is int else isinstance(value, (int, float))
         if isinstance(value, bool) or not ok_type:
             return f"must be {'an integer' if kind is int else 'a number'}, got {value!r}"
-        if value < smallest:
+        if value < smallest:  # type: ignore[operator]   # a number: checked just above
             return f"must be >= {smallest}, got {value!r}"
     if name in ("spot_only_occupied", "scp_polish_first") and not isinstance(value, bool):
         return f"must be true or false, got {value!r}"

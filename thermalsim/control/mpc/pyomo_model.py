@@ -12,6 +12,8 @@ Infinite bounds are written as +-1e30 (HiGHS reads |x| >= 1e20 as infinite).
 """
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pyomo.environ as pyo
 from pyomo.contrib.solver.solvers.highs import Highs
@@ -196,7 +198,7 @@ class PyomoLp:
         nc = len(lay.channel_rooms)
         sig = np.asarray(x.sig, float)
         w_ret = 0.5 / n
-        vals: dict[str, np.ndarray] = {
+        vals: dict[str, Any] = {
             "phi": x.phi, "psi": x.psi, "gu": x.g_u, "gs": x.g_s, "gv": x.g_v, "rhs_dyn": x.rhs_dyn, "bn": x.b_n,
             "ls": x.l_s, "t0": x.t0_c, "vlo": x.v_lo, "vhi": x.v_hi,
             "vcost": (np.zeros((nc, h)) if lay.fan_tangent_rows
@@ -217,6 +219,7 @@ class PyomoLp:
             "offset": 0.0 if lay.fan_tangent_rows else -x.dt_h * x.k_fan * float(np.sum(x.v_bar_total ** 2)),
         }
         if lay.merged_limits:
+            assert x.limit_slack_ub is not None and x.limit_slack_cost is not None   # merged limits carry them
             vals.update({"sll_ub": x.limit_slack_ub[0], "slh_ub": x.limit_slack_ub[1],
                          "sll_cost": x.limit_slack_cost[0], "slh_cost": x.limit_slack_cost[1]})
         return {k: _finite(v) for k, v in vals.items()}

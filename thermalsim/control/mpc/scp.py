@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import highspy
 import numpy as np
@@ -131,7 +132,7 @@ class LpSolution:
     simplex_iterations: int
     seconds: float
     numbers: LpNumbers
-    _solution: object = None
+    _solution: Any = None
 
     @property
     def row_value(self) -> np.ndarray:
@@ -284,7 +285,7 @@ class ScpSolver:
         return self.layout.assemble(x)
 
     # ------------------------------------------------------------------ LP solve
-    def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays | None, x: LpNumbers, basis: object | None) -> LpSolution:
+    def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays | None, x: LpNumbers, basis: Any) -> LpSolution:
         """Pass ``lp`` to ``hs`` (or, for ``lp=None``, only the new flow, u and m bounds of ``x``: the
         rest of the model in ``hs`` is unchanged) and solve it from ``basis`` (None: the basis in ``hs``)."""
         t0 = time.perf_counter()
@@ -320,7 +321,7 @@ class ScpSolver:
         return LpSolution(True, str(st), float(info.objective_function_value), np.asarray(sol.col_value), its, dt, x,
                           _solution=sol)
 
-    def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
+    def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> Any:
         """An alien start basis from status codes (``_status``); HiGHS completes and repairs it
         (a basis read off a point has the wrong number of basic variables where it is degenerate)."""
         b = highspy.HighsBasis()
@@ -362,7 +363,7 @@ class ScpSolver:
         n_lp = n_simplex = n_skipped = 0
         highs_s = 0.0
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
-        last_basis: object | None = None
+        last_basis: Any = None
         carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
@@ -528,7 +529,7 @@ class ScpSolver:
 
 # ---------------------------------------------------------------------- helpers (pure)
 def comfort_rows(lay: LpLayout, sd: StaticData, limit_lo: np.ndarray, limit_hi: np.ndarray, *,
-                 penalty_comfort: float, penalty_limits: float) -> dict[str, object]:
+                 penalty_comfort: float, penalty_limits: float) -> dict[str, Any]:
     """Right-hand sides (Delta^0 moved in), slack bounds and slack costs of the comfort rows of ``lay``.
 
     ``limit_lo``/``limit_hi`` (n, H): rhs of the room limits at grid points 1..H.
@@ -676,7 +677,7 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
     if not empty:
         return u
     u = u.copy()
-    t, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,
+    t, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
                     sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
     t_low = float(np.mean(pb.t_low_c))
     for b in empty:

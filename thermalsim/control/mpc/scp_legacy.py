@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import highspy
 import numpy as np
@@ -260,7 +261,7 @@ class ScpMpcSolver:
         col = lambda var, idx: np.array([vmap[id(var[i])] for i in idx], dtype=np.int32)  # noqa: E731
         row = lambda con, idx: np.array([cmap[con[i]] for i in idx], dtype=np.int32)     # noqa: E731
         jk = [(j, k) for j in range(n) for k in range(h)]
-        self.ix = {
+        self.ix: dict[str, Any] = {
             "T_k": col(m.T, jk), "T_k1": col(m.T, [(j, k + 1) for j, k in jk]),
             "D_k": col(m.D, jk), "D_k1": col(m.D, [(j, k + 1) for j, k in jk]),
             "S": col(m.S, jk), "w": col(m.w, jk),
@@ -425,7 +426,7 @@ class ScpMpcSolver:
         hs, ix = self.highs, self.ix
         n, h = self.n, self.h
         if not hasattr(self, "_cache"):
-            self._cache = {}
+            self._cache: dict[str, Any] = {}
         rT = ix["dynT"]
         for name, colkey in (("phi", "T_k"), ("psi", "D_k"), ("gu", "u_room"), ("gs", "S"), ("gv", "V_room")):
             self._coeffs("dyn-" + name, rT, ix[colkey], -x[name])
@@ -508,7 +509,7 @@ class ScpMpcSolver:
         self._cache = {}            # the Pyomo path rewrote the matrix: the direct path must write everything
 
     # ------------------------------------------------------------------ solve
-    def _trivial_iterate(self, pb: MpcProblem) -> dict[str, np.ndarray]:
+    def _trivial_iterate(self, pb: MpcProblem) -> dict[str, Any]:
         c_lo, c_hi = pb.channel_bounds()
         v = np.clip(np.full_like(c_lo, 0.05), c_lo, c_hi)
         u = np.full(pb.horizon, 22.0 if pb.u_hold_c is None else pb.u_hold_c)
@@ -557,7 +558,7 @@ class ScpMpcSolver:
             u[ks] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
         return Plan(plan.flow_m3_s, u, plan.heater_duty)
 
-    def _iterate_from_plan(self, pb: MpcProblem, plan: Plan) -> dict[str, np.ndarray]:
+    def _iterate_from_plan(self, pb: MpcProblem, plan: Plan) -> dict[str, Any]:
         plan = self._free_u_where_no_flow(pb, plan)
         ev = evaluate(pb, Plan(plan.flow_m3_s, plan.supply_temp_c, plan.heater_duty))
         t_ret = 0.5 * (ev.t_c[:, :-1] + ev.t_c[:, 1:]).mean(axis=0)
