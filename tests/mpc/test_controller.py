@@ -79,7 +79,7 @@ def test_first_step_is_projected_onto_its_bounds_and_real_moves_are_counted() ->
 
 def test_published_command_is_projected_onto_the_schema_bounds(make_scenario) -> None:
     """Whatever a controller returns, the service encodes a valid AhuCommand (no rc 2 on rounding)."""
-    core = ControllerCore(load_scenario(make_scenario("proj", controller="schedule")), "proj-run")
+    core = ControllerCore.for_scenario(load_scenario(make_scenario("proj", controller="schedule")), "proj-run")
     n = len(core.rooms)
     decision = Decision(supply_temp_c=60.00000000001, recirc_fraction=1.0000000000000002,
                         room_flow_m3_s=np.r_[-1e-17, 20.5, np.full(n - 2, 0.2)], status="ok", comfort_slack_k=-1e-18,
