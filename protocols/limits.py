@@ -54,10 +54,8 @@ FIELD_DIMENSIONS: dict[str, dict[str, tuple[str, ...]]] = {
         "room_ids": ("rooms",), "predicted": ("rooms", "day_samples"), "actual_source": ("rooms",),
         "predicted_source": ("rooms",), "achieved_error_pct": ("rooms",),
     },
-    "thermalsim.RoomStates": {
-        "room_ids": ("rooms",), "t_oc_c": ("rooms",), "t_un_c": ("rooms",), "t_base_c": ("rooms",),
-        "delta_k": ("rooms",),
-    },
+    "thermalsim.RoomStates": {"room_ids": ("rooms",), "t_oc_c": ("rooms",), "t_un_c": ("rooms",)},
+    "thermalsim.PlantState": {"room_ids": ("rooms",), "t_base_c": ("rooms",), "delta_k": ("rooms",)},
     "thermalsim.AhuCommand": {
         "room_ids": ("rooms",), "room_flow_m3_s": ("rooms",), "planned_heater_duty": ("rooms",),
         "planned_fan_effect_pmv": ("rooms",),

@@ -65,6 +65,7 @@ class Scenario:
     output_dir: str = "runs"
     comfort_override: tuple[float, float] | None = None
     duration_h: float | None = None      # shorter than days*24 for quick runs (tests)
+    services_table: str = "default"      # the services of the run: a table in deploy/services/ or a path
     occupancy_pool: str = "real+generated"          # POOL_KINDS
     occupancy_replace: bool = False                 # allow repeated picks across the 15 patterns
     occupancy_pool_seed: int = 20180601             # seed of the generated part of the pool
@@ -140,8 +141,8 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "<syntax>", str(exc)) from None
-    _known(doc, {"run", "building", "plant", "weather", "occupancy", "controller", "spot", "output", "comfort"},
-           path, "<top>")
+    _known(doc, {"run", "building", "plant", "weather", "occupancy", "controller", "spot", "output", "comfort",
+                 "services"}, path, "<top>")
     run = _t(doc, "run", path)
     _known(run, {"name", "start_date", "days", "seed", "season", "warmup_days", "duration_h"}, path, "run")
     name = _val(run, "name", str, path, "run.name")
@@ -281,10 +282,12 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         accepted = f"accepted: {sorted(spec.options)}" if spec.options else "it takes no options"
         raise ConfigError(path, f"controller.options.{bad[0]}",
                           f"controller {kind!r} has no option {bad[0]!r} ({accepted})")
-    for name, value in options.items() if spec.option_error else ():
-        reason = spec.option_error(name, value)
-        if reason:
-            raise ConfigError(path, f"controller.options.{name}", reason)
+    check_option = spec.option_error
+    if check_option is not None:
+        for name, value in options.items():
+            reason = check_option(name, value)
+            if reason:
+                raise ConfigError(path, f"controller.options.{name}", reason)
     period_s = _val(ct, "decision_period_s", int, path, "controller.decision_period_s", 600)
     if period_s != 600:
         # the forecast rule (20 samples per interval) and the MPC's composed model are 10-min
@@ -308,6 +311,12 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
             raise ConfigError(path, "comfort.t_low_c", "must be below comfort.t_high_c")
         override = (lo, hi)
 
+    svt = _t(doc, "services", path)
+    _known(svt, {"table"}, path, "services")
+    services_table = _val(svt, "table", str, path, "services.table", "default")
+    if "/" in services_table or services_table.endswith(".toml"):
+        services_table = str(_resolve(services_table, base))
+
     out = _t(doc, "output", path)
     _known(out, {"dir"}, path, "output")
     out_dir = _val(out, "dir", str, path, "output.dir", "runs")
@@ -320,6 +329,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         controller=kind, controller_options=dict(options), spot_enabled=spot,
         decision_period_ticks=period_s // TICK_S, horizon_steps=horizon_steps, output_dir=out_dir,
         comfort_override=override, duration_h=None if duration_h == days * 24 else duration_h,
+        services_table=services_table,
         occupancy_pool=pool_kind, occupancy_replace=replace, occupancy_pool_seed=pool_seed,
         occupancy_generator=generator, occupancy_hold_time_min=hold_min, occupancy_max_gap_s=max_gap,
         occupancy_timezone=tz_text, occupancy_weekdays_only=weekdays_only,
