@@ -167,7 +167,7 @@ def test_stable_keys_of_a_one_day_run(make_run):
         "ener_per_day_kwh", "disc_pct_pooled", "disc_pct_pooled_tol001",
         "disc_pct_room1", "disc_pct_room1_tol001", "disc_pct_room2", "disc_pct_room2_tol001",
         "occ_samples_pooled", "occ_samples_room1", "occ_samples_room2",
-        "tdis_kh", "tdis_room1_kh", "tdis_room2_kh", "disc_max_k",
+        "tdis_kh", "tdis_room1_kh", "tdis_room2_kh", "disc_max_k", "lim_viol_kh", "lim_viol_max_k",
     ]
     assert all(isinstance(v, float) for v in k.values())
     # nobody there: discomfort NaN with a reason, degree-hours 0
@@ -215,12 +215,13 @@ def random_run(make_run):
 
 
 def _same(a: dict, b: dict) -> None:
+    """Bit-identical: same keys in the same order, same floats (NaN where NaN)."""
     assert list(a) == list(b)
     for key in a:
         if math.isnan(a[key]):
             assert math.isnan(b[key]), key
         else:
-            assert b[key] == pytest.approx(a[key], rel=1e-12, abs=1e-12), key
+            assert b[key] == a[key], key
 
 
 def test_incremental_equals_batch_over_10_slices(random_run):
@@ -260,3 +261,40 @@ def test_slices_must_be_consecutive(random_run):
         acc.update(slice_run(random_run, 101, 200))
     with pytest.raises(ValueError, match="expected 3000"):
         acc.update(slice_run(random_run, 50, 200))
+
+
+def test_incremental_equals_batch_for_any_slicing(random_run):
+    """Sums run over aligned chunks, so cutting a run anywhere changes no bit (BOPTEST's
+    test_iterative_call asks for equality within rounding; we get equality)."""
+    run = random_run
+    batch = compute_kpis(run)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        cuts = np.unique(np.concatenate([[0, run.n_ticks], rng.integers(1, run.n_ticks, 25)]))
+        acc = KpiAccumulator.for_run(run)
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            acc.update(slice_run(run, int(a), int(b)))
+            acc.result()   # reading mid-run must not disturb the sums
+        _same(batch, acc.result())
+
+
+def test_room_limit_violation_by_hand(make_run):
+    # one room, 4 ticks of 6 h; limits 18..28 degC; t_un equals t_oc in this fixture
+    run = make_run([17.0, 18.0, 28.5, 22.0], [0, 0, 0, 0], [1.0, 1.0, 1.0, 1.0], tick_s=21600)
+    k = compute_kpis(run)
+    assert k["lim_viol_kh"] == pytest.approx(1.0 * 6 + 0.5 * 6)    # 1 K for 6 h, then 0.5 K for 6 h
+    assert k["lim_viol_max_k"] == pytest.approx(1.0)
+    acc = KpiAccumulator.for_run(run, room_limits_c=(16.0, 30.0))
+    assert acc.update(run).result()["lim_viol_kh"] == 0.0
+
+
+def test_units_come_from_the_declarations():
+    from thermalsim.metrics.registry import RUN_KPIS, kpi_spec
+    assert kpi_unit("lim_viol_kh") == "K h/room" and kpi_unit("disc_pct_iso_room3") == "%"
+    assert kpi_unit("day2_tdis_kh") == "K h/room" and kpi_unit("day1_disc_pct_pooled_tol001") == "%"
+    assert kpi_unit("not_a_kpi_kwh") == ""        # no guessing from the name
+    assert kpi_spec("disc_pct_pooled").key == "disc_pct_pooled{tol}"
+    with pytest.raises(KeyError, match="not a declared KPI"):
+        kpi_spec("day1_ener_heat_kwh")             # declared, but not per day
+    assert all(s.unit and s.description and s.equation for s in RUN_KPIS)
+    assert len({s.key for s in RUN_KPIS}) == len(RUN_KPIS)

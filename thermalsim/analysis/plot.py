@@ -23,7 +23,8 @@ from matplotlib.dates import AutoDateLocator, ConciseDateFormatter, date2num
 from matplotlib.figure import Figure
 
 from thermalsim.analysis.timeseries import tick_times
-from thermalsim.metrics.kpis import energy_kwh, pmv_series
+from thermalsim.metrics.kpis import ComfortSeries, comfort_series, energy_kwh
+from thermalsim.outputs import atomic_path
 from thermalsim.recording.rundata import RunData
 
 __all__ = ["plot_run"]
@@ -58,9 +59,10 @@ def _fmt_kpi(kpis: Mapping[str, float], key: str, fmt: str) -> str:
 
 
 def plot_run(run: RunData, png_path: str | Path, *, kpis: Mapping[str, float] | None = None,
-             dpi: int = 100) -> Path:
-    """Draw the overview of ``run`` into ``png_path`` (PNG). ``kpis`` (from compute_kpis) are
-    quoted in the title when given. Returns the path written."""
+             dpi: int = 100, comfort: ComfortSeries | None = None) -> Path:
+    """Draw the overview of ``run`` into ``png_path`` (PNG, written crash-safe). ``kpis`` (from
+    compute_kpis) are quoted in the title when given; ``comfort`` is the run's PMV (computed
+    here when not given). Returns the path written."""
     n, nr = run.n_ticks, len(run.room_ids)
     if n == 0:
         raise ValueError(f"run {run.run_id} has no ticks to plot")
@@ -68,7 +70,7 @@ def plot_run(run: RunData, png_path: str | Path, *, kpis: Mapping[str, float] | 
     t_edges = np.concatenate([t, [t[-1] + np.timedelta64(run.tick_s, "s")]])
     colors = _room_colors(nr)
     occ = np.asarray(run.occupied).astype(bool)
-    pmv = pmv_series(run.t_oc_c, run.fan_speed_m_s)
+    pmv = (comfort if comfort is not None else comfort_series(run)).pmv
 
     fig = Figure(figsize=(13.5, 19.5), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
@@ -239,6 +241,6 @@ def plot_run(run: RunData, png_path: str | Path, *, kpis: Mapping[str, float] | 
             head += "   ISO D% = " + _fmt_kpi(kpis, "disc_pct_iso_pooled", ".1f") + " %"
     fig.suptitle(head, fontsize=11, color="firebrick" if not run.complete else "black")
     out = Path(png_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, format="png")
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, format="png")
     return out

@@ -1,48 +1,89 @@
-"""The analyser's report of one run: kpis.json, the time-series table and the overview plot."""
+"""The analyser's report of one run: kpis.json, the time-series table and the overview plot.
+
+Every file is written crash-safe (thermalsim.outputs: temporary name, renamed when complete;
+``OutputError`` names the path), and ``kpis.json`` - the "done" marker campaigns look for -
+is written last, so a report interrupted part-way never looks complete.
+"""
 from __future__ import annotations
 
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
-from thermalsim.analysis.iso import iso_discomfort_kpis, iso_pmv_series
 from thermalsim.analysis.plot import plot_run
 from thermalsim.analysis.timeseries import write_timeseries
-from thermalsim.metrics.kpis import DEFAULT_TOLERANCES_K, KpiAccumulator, kpi_unit, warmup_days_of
+from thermalsim.metrics.iso import IsoAssumptions, iso_assumptions
+from thermalsim.metrics.kpis import (
+    DEFAULT_TOLERANCES_K, ComfortSeries, KpiAccumulator, comfort_series, room_limits_of, warmup_days_of,
+)
+from thermalsim.outputs import ensure_dir, write_text
 from thermalsim.recording.rundata import RunData
 
-__all__ = ["report", "run_kpis", "KPIS_JSON_VERSION"]
+__all__ = ["report", "run_kpis", "kpis_document", "write_kpis_json", "KPIS_JSON_VERSION"]
 
 #: Version of the kpis.json layout (docs/kpis.md §5).
 KPIS_JSON_VERSION = 1
 
 
-def run_kpis(run: RunData, *, warmup_days: int | None = None, iso_met: float = 1.1, iso_clo: float | None = None,
-             iso_rh_pct: float = 50.0, iso_tr_c: float | None = None) -> tuple[dict[str, float], dict[str, str],
-                                                                                dict[str, Any], Any]:
-    """All KPIs of a run (linear, docs/kpis.md §2-3.4, plus ISO §3.5), their notes, the
-    assumptions, and the ISO PMV result. Returns (kpis, notes, assumptions, iso)."""
-    wd = warmup_days_of(run) if warmup_days is None else int(warmup_days)
-    acc = KpiAccumulator.for_run(run, warmup_days=wd).update(run)
+def kpis_document(acc: KpiAccumulator, run_id: str, complete: bool, *,
+                  extra_notes: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """The kpis.json document of an accumulator (docs/kpis.md §5): KPIs (NaN as null), their
+    units from the declarations, the notes and the assumptions."""
     kpis = acc.result()
     notes = acc.notes()
-    iso = iso_pmv_series(run, met=iso_met, clo=iso_clo, rh_pct=iso_rh_pct, tr_c=iso_tr_c)
-    iso_kpis, iso_notes = iso_discomfort_kpis(run, iso, warmup_days=wd)
-    kpis.update(iso_kpis)
-    notes.update(iso_notes)
-    if not run.complete:
+    if extra_notes:
+        notes.update(extra_notes)
+    if not complete:
         notes["complete"] = "the recording ended before the run's last tick; KPIs cover the recorded ticks only"
     assumptions: dict[str, Any] = {
-        "warmup_days": wd,
-        "tolerances_k": list(DEFAULT_TOLERANCES_K),
-        "iso_pmv": iso.assumptions.describe(),
-        "iso_bounds_pmv": {room: [float(lo), float(hi)] for room, lo, hi in
-                           zip(run.room_ids, iso.pmv_low, iso.pmv_high)},
+        "warmup_days": acc.warmup_days,
+        "tolerances_k": list(acc.tolerances_k),
+        "room_limits_c": list(acc.room_limits_c),
         "linear_bounds_pmv": {room: [float(lo), float(hi)] for room, lo, hi in
-                              zip(run.room_ids, run.pmv_low, run.pmv_high)},
+                              zip(acc.room_ids, acc.pmv_low, acc.pmv_high)},
     }
-    return kpis, notes, assumptions, iso
+    if acc.iso is not None and acc._iso_bounds is not None:
+        assumptions["iso_pmv"] = acc.iso.describe()
+        assumptions["iso_bounds_pmv"] = {room: [float(lo), float(hi)] for room, lo, hi in
+                                         zip(acc.room_ids, *acc._iso_bounds)}
+    return {
+        "version": KPIS_JSON_VERSION,
+        "run_id": run_id,
+        "complete": bool(complete),
+        "kpis": {k: _json_value(v) for k, v in kpis.items()},
+        "units": acc.units(),
+        "notes": notes,
+        "assumptions": assumptions,
+    }
+
+
+def write_kpis_json(path: str | Path, doc: Mapping[str, Any]) -> Path:
+    """Write a kpis.json document crash-safe (NaN must already be null)."""
+    return write_text(path, json.dumps(doc, indent=2, allow_nan=False) + "\n")
+
+
+def _iso_for(run: RunData, met: float, clo: float | None, rh_pct: float, tr_c: float | None) -> IsoAssumptions:
+    try:
+        return iso_assumptions(run.season, met=met, clo=clo, rh_pct=rh_pct, tr_c=tr_c)
+    except ValueError as exc:
+        raise ValueError(f"run {run.run_id}: {exc}") from None
+
+
+def run_kpis(run: RunData, *, warmup_days: int | None = None, iso_met: float = 1.1, iso_clo: float | None = None,
+             iso_rh_pct: float = 50.0, iso_tr_c: float | None = None
+             ) -> tuple[dict[str, float], dict[str, str], dict[str, Any], ComfortSeries]:
+    """All KPIs of a run (linear, docs/kpis.md §2-3.4, plus ISO §3.5), their notes, the
+    assumptions, and the comfort series (PMV, ISO PMV) they were computed from.
+    Returns (kpis, notes, assumptions, comfort)."""
+    wd = warmup_days_of(run) if warmup_days is None else int(warmup_days)
+    iso = _iso_for(run, iso_met, iso_clo, iso_rh_pct, iso_tr_c)
+    comfort = comfort_series(run, iso)
+    acc = KpiAccumulator.for_run(run, warmup_days=wd, iso=iso, room_limits_c=room_limits_of(run))
+    acc.update(run, comfort)
+    doc = kpis_document(acc, run.run_id, run.complete)
+    kpis = acc.result()
+    return kpis, doc["notes"], doc["assumptions"], comfort
 
 
 def _json_value(v: float) -> float | None:
@@ -50,27 +91,24 @@ def _json_value(v: float) -> float | None:
 
 
 def report(run: RunData, out_dir: str | Path, *, timeseries_format: str = "csv",
-           warmup_days: int | None = None) -> dict[str, float]:
-    """Write ``kpis.json``, ``timeseries.csv`` (or ``.parquet``) and ``plot.png`` into ``out_dir``.
+           warmup_days: int | None = None, plot: bool = True, timeseries: bool = True) -> dict[str, float]:
+    """Write ``timeseries.csv`` (or ``.parquet``), ``plot.png`` and, last, ``kpis.json`` into ``out_dir``.
 
     kpis.json (docs/kpis.md §5): ``{"version", "run_id", "complete", "kpis", "units", "notes",
-    "assumptions"}``, NaN written as null with a note. Returns the KPI dict (NaN kept as NaN).
+    "assumptions"}``, NaN written as null with a note. The PMV is computed once and shared by
+    the KPIs, the table and the plot. Returns the KPI dict (NaN kept as NaN).
     """
     if timeseries_format not in ("csv", "parquet"):
         raise ValueError(f"timeseries_format must be 'csv' or 'parquet', got {timeseries_format!r}")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    kpis, notes, assumptions, iso = run_kpis(run, warmup_days=warmup_days)
-    doc = {
-        "version": KPIS_JSON_VERSION,
-        "run_id": run.run_id,
-        "complete": bool(run.complete),
-        "kpis": {k: _json_value(v) for k, v in kpis.items()},
-        "units": {k: kpi_unit(k) for k in kpis},
-        "notes": notes,
-        "assumptions": assumptions,
-    }
-    (out / "kpis.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n", encoding="utf-8")
-    write_timeseries(run, out / f"timeseries.{timeseries_format}", iso=iso)
-    plot_run(run, out / "plot.png", kpis=kpis)
+    out = ensure_dir(out_dir)
+    wd = warmup_days_of(run) if warmup_days is None else int(warmup_days)
+    iso = _iso_for(run, 1.1, None, 50.0, None)
+    comfort = comfort_series(run, iso)
+    acc = KpiAccumulator.for_run(run, warmup_days=wd, iso=iso, room_limits_c=room_limits_of(run)).update(run, comfort)
+    kpis = acc.result()
+    if timeseries:
+        write_timeseries(run, out / f"timeseries.{timeseries_format}", comfort=comfort)
+    if plot:
+        plot_run(run, out / "plot.png", kpis=kpis, comfort=comfort)
+    write_kpis_json(out / "kpis.json", kpis_document(acc, run.run_id, run.complete))
     return kpis

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from thermalsim.analysis.iso import IsoPmvResult
-from thermalsim.metrics.kpis import pmv_series
+from thermalsim.metrics.kpis import ComfortSeries, comfort_series
+from thermalsim.outputs import atomic_path
 from thermalsim.recording.rundata import RunData
 
 __all__ = ["timeseries_frame", "write_timeseries", "tick_times"]
@@ -29,8 +29,11 @@ def tick_times(run: RunData) -> np.ndarray:
     return t0 + np.asarray(run.sim_time_s, dtype=np.int64).astype("timedelta64[s]")
 
 
-def timeseries_frame(run: RunData, iso: IsoPmvResult | None = None) -> pd.DataFrame:
-    """The run's arrays as a DataFrame with the columns listed in the module docstring."""
+def timeseries_frame(run: RunData, comfort: ComfortSeries | None = None) -> pd.DataFrame:
+    """The run's arrays as a DataFrame with the columns listed in the module docstring;
+    ``comfort`` is the run's PMV (computed here, linear only, when not given)."""
+    comfort = comfort if comfort is not None else comfort_series(run)
+    iso = comfort.iso
     times = tick_times(run)
     cols: dict[str, np.ndarray] = {
         "time": np.datetime_as_string(times, unit="s"),
@@ -46,7 +49,7 @@ def timeseries_frame(run: RunData, iso: IsoPmvResult | None = None) -> pd.DataFr
         "fan_kw": run.fan_kw,
         "spot_heater_kw": run.spot_heater_kw,
     }
-    pmv = pmv_series(run.t_oc_c, run.fan_speed_m_s)
+    pmv = comfort.pmv
     for r, room in enumerate(run.room_ids):
         cols[f"{room}_t_oc_c"] = run.t_oc_c[:, r]
         cols[f"{room}_t_un_c"] = run.t_un_c[:, r]
@@ -64,17 +67,18 @@ def timeseries_frame(run: RunData, iso: IsoPmvResult | None = None) -> pd.DataFr
     return pd.DataFrame(cols)
 
 
-def write_timeseries(run: RunData, path: str | Path, iso: IsoPmvResult | None = None) -> Path:
+def write_timeseries(run: RunData, path: str | Path, comfort: ComfortSeries | None = None) -> Path:
     """Write the run's time series to ``path``: ``.csv`` (UTF-8, header row, '.' decimals, full
-    float precision) or ``.parquet`` (pyarrow). Returns the path written."""
+    float precision) or ``.parquet`` (pyarrow), crash-safe (temporary name, then renamed).
+    Returns the path written."""
     p = Path(path)
-    frame = timeseries_frame(run, iso)
     suffix = p.suffix.lower()
-    p.parent.mkdir(parents=True, exist_ok=True)
-    if suffix == ".csv":
-        frame.to_csv(p, index=False)
-    elif suffix in (".parquet", ".pq"):
-        frame.to_parquet(p, index=False, engine="pyarrow")
-    else:
+    if suffix not in (".csv", ".parquet", ".pq"):
         raise ValueError(f"{p}: unknown time-series format {suffix!r}; use .csv or .parquet")
+    frame = timeseries_frame(run, comfort)
+    with atomic_path(p) as tmp:
+        if suffix == ".csv":
+            frame.to_csv(tmp, index=False)
+        else:
+            frame.to_parquet(tmp, index=False, engine="pyarrow")
     return p

@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from thermalsim.metrics.iso import CATEGORY_B_PMV, IsoAssumptions, IsoPmvResult, iso_band_bounds, iso_pmv_of
+from thermalsim.metrics.registry import ISO_REASONS, RUN_KPIS, Ctx, KpiSpec, WindowStats, expand_keys, kpi_unit
 from thermalsim.physics import power as _power
 from thermalsim.physics.comfort import P1, linear_pmv
 from thermalsim.recording.rundata import RunData
@@ -30,7 +32,8 @@ __all__ = [
     "energy_kwh", "daily_energy_kwh", "pmv_series", "discomfort_series", "discomfort_pct",
     "discomfort_degree_hours", "within_limits", "robustness_pct", "spread_std", "robustness_summary",
     "tolerance_suffix", "KpiAccumulator", "compute_kpis", "kpi_unit", "slice_run", "warmup_days_of",
-    "DEFAULT_TOLERANCES_K", "ROOM_ID_PATTERN",
+    "DEFAULT_TOLERANCES_K", "ROOM_ID_PATTERN", "ComfortSeries", "comfort_series", "room_limits_of",
+    "iso_discomfort_kpis", "DEFAULT_ROOM_LIMITS_C",
 ]
 
 #: Tolerances [K] reported by default: every miss (0) and misses larger than 0.01 K (DESIGN.md §7.7).
@@ -305,53 +308,74 @@ def slice_run(run: RunData, start: int, stop: int) -> RunData:
     return replace(run, **changes)
 
 
-@dataclass
-class _Stats:
-    """Sufficient statistics of one day (or of a whole window)."""
+@dataclass(frozen=True)
+class ComfortSeries:
+    """The comfort of every (tick, room) sample, computed once per run and shared by the KPIs,
+    the time-series table and the plot.
 
-    n_rooms: int
-    n_tol: int
-    n_ticks: int = 0
-    power: float = 0.0
-    heating: float = 0.0
-    cooling: float = 0.0
-    fan: float = 0.0
-    spot: float = 0.0
-    occ: np.ndarray = field(init=False)
-    miss: np.ndarray = field(init=False)      # (n_tol, n_rooms)
-    miss_k_ticks: np.ndarray = field(init=False)
-    max_miss_k: float = float("nan")
+    pmv : (n_ticks, n_rooms) linear PMV, Eq. 11 in [1] [-]
+    iso : ISO 7730 PMV of the same samples (None when not requested)
+    """
 
-    def __post_init__(self) -> None:
-        self.occ = np.zeros(self.n_rooms, dtype=np.int64)
-        self.miss = np.zeros((self.n_tol, self.n_rooms), dtype=np.int64)
-        self.miss_k_ticks = np.zeros(self.n_rooms, dtype=float)
+    pmv: np.ndarray
+    iso: IsoPmvResult | None = None
 
-    def add(self, other: "_Stats") -> None:
-        self.n_ticks += other.n_ticks
-        self.power += other.power
-        self.heating += other.heating
-        self.cooling += other.cooling
-        self.fan += other.fan
-        self.spot += other.spot
-        self.occ += other.occ
-        self.miss += other.miss
-        self.miss_k_ticks += other.miss_k_ticks
-        seen = [v for v in (self.max_miss_k, other.max_miss_k) if not math.isnan(v)]
-        self.max_miss_k = max(seen) if seen else float("nan")
+
+def comfort_series(run: RunData, iso: IsoAssumptions | None = None) -> ComfortSeries:
+    """Linear PMV (Eq. 11) and, with ``iso`` assumptions, the ISO 7730 PMV of a run's samples."""
+    pmv = pmv_series(run.t_oc_c, run.fan_speed_m_s)
+    iso_result = None
+    if iso is not None:
+        iso_result = iso_pmv_of(run.t_oc_c, run.fan_speed_m_s, run.t_low_c, run.t_high_c, iso)
+    return ComfortSeries(pmv, iso_result)
+
+
+def room_limits_of(run: RunData) -> tuple[float, float]:
+    """Room temperature limits [degC] of the run's building (all regions, always): from the
+    scenario recorded in the run's metadata, else the building defaults (18, 28 degC)."""
+    md = run.metadata or {}
+    if "room_temp_min_c" in md and "room_temp_max_c" in md:
+        return float(md["room_temp_min_c"]), float(md["room_temp_max_c"])
+    text = md.get("scenario_toml")
+    if isinstance(text, str) and text:
+        from thermalsim.building import ConfigError
+        from thermalsim.scenario import scenario_from_text
+        try:
+            b = scenario_from_text(text).building
+            return float(b.room_temp_min_c), float(b.room_temp_max_c)
+        except (ConfigError, ValueError, OSError):
+            pass
+    return DEFAULT_ROOM_LIMITS_C
+
+
+#: Room temperature limits of the paper's MPC (all regions, always) [degC]; the building's own
+#: limits are used when known (:func:`room_limits_of`).
+DEFAULT_ROOM_LIMITS_C: tuple[float, float] = (18.0, 28.0)
+#: Ticks per reduction chunk: sums are taken over aligned chunks of this many ticks (or the
+#: largest divisor of a day's ticks), so a run sliced any way gives bit-identical KPIs.
+CHUNK_TICKS = 120
 
 
 class KpiAccumulator:
-    """Run KPIs (docs/kpis.md) from consecutive slices of a run: incremental == batch.
+    """Run KPIs (docs/kpis.md; declared in :data:`thermalsim.metrics.registry.RUN_KPIS`) from
+    consecutive slices of a run: incremental == batch, bit for bit.
 
     ``update(slice)`` takes a RunData over ticks [a, b) following the previous slice;
     ``result()`` returns the stable-key KPI dict of everything seen so far, ``notes()`` the
     reasons for NaN values and other remarks. Warm-up days (ticks with
-    sim_time_s < warmup_days * 86400) are skipped.
+    sim_time_s < warmup_days * 86400) are skipped. Per-tick quantities are buffered for at
+    most one aligned chunk of ``CHUNK_TICKS`` ticks and reduced chunk by chunk, so the float
+    sums do not depend on where the slices were cut.
+
+    With ``iso`` (ISO 7730 assumptions) the ISO KPIs are accumulated too; ``room_limits_c``
+    are the room limits [degC] whose excursions ``lim_viol_*`` measure.
     """
 
     def __init__(self, tick_s: int, room_ids: Sequence[str], pmv_low: ArrayLike, pmv_high: ArrayLike, *,
-                 tolerances_k: Iterable[float] = DEFAULT_TOLERANCES_K, warmup_days: int = 0):
+                 tolerances_k: Iterable[float] = DEFAULT_TOLERANCES_K, warmup_days: int = 0,
+                 iso: IsoAssumptions | None = None, t_low_c: ArrayLike | None = None,
+                 t_high_c: ArrayLike | None = None,
+                 room_limits_c: tuple[float, float] = DEFAULT_ROOM_LIMITS_C):
         self.tick_s = int(tick_s)
         if self.tick_s <= 0 or 86400 % self.tick_s:
             raise ValueError(f"tick_s must divide a day, got {tick_s!r}")
@@ -372,24 +396,45 @@ class KpiAccumulator:
         if isinstance(warmup_days, bool) or int(warmup_days) != warmup_days or warmup_days < 0:
             raise ValueError(f"warmup_days must be a non-negative integer, got {warmup_days!r}")
         self.warmup_days = int(warmup_days)
-        self._days: dict[int, _Stats] = {}
+        lo, hi = (float(v) for v in room_limits_c)
+        if not lo < hi:
+            raise ValueError(f"room limits must be increasing, got {room_limits_c!r}")
+        self.room_limits_c = (lo, hi)
+        self.iso = iso
+        self._iso_bounds: tuple[np.ndarray, np.ndarray] | None = None
+        if iso is not None:
+            if t_low_c is None or t_high_c is None:
+                raise ValueError("ISO KPIs need the still-air band t_low_c / t_high_c")
+            self._t_band = (np.broadcast_to(np.asarray(t_low_c, float), (n,)).copy(),
+                            np.broadcast_to(np.asarray(t_high_c, float), (n,)).copy())
+            self._iso_bounds = iso_band_bounds(*self._t_band, iso)
+        self._chunk = math.gcd(CHUNK_TICKS, self.ticks_per_day)
+        self._days: dict[int, WindowStats] = {}
+        self._buf: list[dict[str, np.ndarray]] = []
+        self._buf_chunk: int | None = None
+        self._buf_n = 0
         self._next_s: int | None = None
         self._n_seen = 0
 
     @classmethod
     def for_run(cls, run: RunData, *, tolerances_k: Iterable[float] = DEFAULT_TOLERANCES_K,
-                warmup_days: int | None = None) -> "KpiAccumulator":
-        """An accumulator matching ``run``'s rooms, bounds and tick (warm-up from its metadata
-        unless given)."""
+                warmup_days: int | None = None, iso: IsoAssumptions | None = None,
+                room_limits_c: tuple[float, float] | None = None) -> "KpiAccumulator":
+        """An accumulator matching ``run``'s rooms, bounds and tick (warm-up and room limits from
+        its metadata unless given)."""
         wd = warmup_days_of(run) if warmup_days is None else warmup_days
-        return cls(run.tick_s, run.room_ids, run.pmv_low, run.pmv_high, tolerances_k=tolerances_k, warmup_days=wd)
+        limits = room_limits_of(run) if room_limits_c is None else room_limits_c
+        return cls(run.tick_s, run.room_ids, run.pmv_low, run.pmv_high, tolerances_k=tolerances_k, warmup_days=wd,
+                   iso=iso, t_low_c=run.t_low_c, t_high_c=run.t_high_c, room_limits_c=limits)
 
     @property
     def ticks_per_day(self) -> int:
         return 86400 // self.tick_s
 
-    def update(self, part: RunData) -> "KpiAccumulator":
-        """Add the ticks of ``part`` (the next consecutive slice of the run). Returns self."""
+    # -- input -----------------------------------------------------------------------------
+    def update(self, part: RunData, comfort: ComfortSeries | None = None) -> "KpiAccumulator":
+        """Add the ticks of ``part`` (the next consecutive slice of the run). ``comfort`` is the
+        part's PMV when the caller has it already (it is computed here otherwise). Returns self."""
         if part.tick_s != self.tick_s or tuple(part.room_ids) != self.room_ids:
             raise ValueError(f"slice of run {part.run_id} has tick_s={part.tick_s}, rooms={part.room_ids}; "
                              f"expected {self.tick_s}, {self.room_ids}")
@@ -404,112 +449,179 @@ class KpiAccumulator:
         if self._next_s is not None and int(ts[0]) != self._next_s:
             raise ValueError(f"slice of run {part.run_id} starts at sim_time_s={int(ts[0])}, expected {self._next_s} "
                              "(slices must be consecutive, without gaps or overlaps)")
+        if comfort is None:
+            comfort = comfort_series(part, self.iso)
+        if comfort.pmv.shape != (n, len(self.room_ids)):
+            raise ValueError(f"slice of run {part.run_id}: PMV has shape {comfort.pmv.shape}, expected "
+                             f"{(n, len(self.room_ids))}")
+        if self.iso is not None and comfort.iso is None:
+            raise ValueError("this accumulator computes ISO KPIs: the comfort series needs the ISO PMV")
+        d, occ = _checked_discomfort(comfort.pmv, part.occupied, self.pmv_low, self.pmv_high)
         self._next_s = int(ts[-1]) + self.tick_s
         self._n_seen += n
-        day = ts // 86400 - self.warmup_days
-        pmv = pmv_series(part.t_oc_c, part.fan_speed_m_s)
-        d, occ = _checked_discomfort(pmv, part.occupied, self.pmv_low, self.pmv_high)
-        d = np.nan_to_num(d, nan=0.0)
-        for di in np.unique(day):
-            if di < 0:
-                continue  # warm-up
-            m = day == di
-            s = _Stats(len(self.room_ids), len(self.tolerances_k))
-            s.n_ticks = int(m.sum())
-            s.power = _sum_checked(part.power_kw[m], "power_kw", part.run_id)
-            s.heating = _sum_checked(part.heating_kw[m], "heating_kw", part.run_id)
-            s.cooling = _sum_checked(part.cooling_kw[m], "cooling_kw", part.run_id)
-            s.fan = _sum_checked(part.fan_kw[m], "fan_kw", part.run_id)
-            s.spot = _sum_checked(part.spot_heater_kw[m], "spot_heater_kw", part.run_id)
-            o = occ[m]
-            dd = np.where(o, d[m], 0.0)
-            s.occ = o.sum(axis=0).astype(np.int64)
-            for j, tol in enumerate(self.tolerances_k):
-                s.miss[j] = (o & (dd > P1 * tol)).sum(axis=0)
-            s.miss_k_ticks = dd.sum(axis=0) / P1
-            s.max_miss_k = float(dd[o].max() / P1) if o.any() else float("nan")
-            self._days.setdefault(int(di), _Stats(len(self.room_ids), len(self.tolerances_k))).add(s)
+        keep = ts >= self.warmup_days * 86400
+        if not keep.any():
+            return self
+        rows = self._per_tick(part, d, occ, comfort)
+        rows = {k: v[keep] for k, v in rows.items()}
+        chunk_id = (ts[keep] // self.tick_s) // self._chunk
+        bounds = np.flatnonzero(np.diff(chunk_id)) + 1
+        for seg in np.split(np.arange(chunk_id.size), bounds):
+            cid = int(chunk_id[seg[0]])
+            if self._buf_chunk is not None and cid != self._buf_chunk:
+                self._flush()
+            self._buf.append({k: v[seg] for k, v in rows.items()})
+            self._buf_chunk = cid
+            self._buf_n += seg.size
+            if self._buf_n == self._chunk:
+                self._flush()
         return self
 
-    # -- results ---------------------------------------------------------------------------
-    def _total(self) -> _Stats:
-        tot = _Stats(len(self.room_ids), len(self.tolerances_k))
-        for di in sorted(self._days):
-            tot.add(self._days[di])
-        return tot
-
-    def _pct(self, miss: np.ndarray, occ: np.ndarray) -> float:
-        n = int(occ.sum())
-        return 100.0 * float(miss.sum()) / n if n else float("nan")
-
-    def _stats_kpis(self, s: _Stats) -> dict[str, float]:
-        h = self.tick_s / 3600.0
-        out: dict[str, float] = {
-            "ener_tot_kwh": s.power * h,
-            "ener_heat_kwh": s.heating * h,
-            "ener_cool_kwh": s.cooling * h,
-            "ener_fan_kwh": s.fan * h,
-            "ener_spot_kwh": s.spot * h,
-            "n_days": s.n_ticks * self.tick_s / 86400.0,
+    def _per_tick(self, part: RunData, d: np.ndarray, occ: np.ndarray, comfort: ComfortSeries) -> dict[str, np.ndarray]:
+        """Per-tick quantities the sums are made of (rows = ticks)."""
+        ts = np.asarray(part.sim_time_s, dtype=np.int64)
+        d = np.where(occ, np.nan_to_num(d, nan=0.0), 0.0)
+        rows: dict[str, np.ndarray] = {
+            "day": ts // 86400 - self.warmup_days,
+            "power": np.column_stack([_checked(part.power_kw, "power_kw", part.run_id),
+                                      _checked(part.heating_kw, "heating_kw", part.run_id),
+                                      _checked(part.cooling_kw, "cooling_kw", part.run_id),
+                                      _checked(part.fan_kw, "fan_kw", part.run_id),
+                                      _checked(part.spot_heater_kw, "spot_heater_kw", part.run_id)]),
+            "occ": occ,
+            "miss": np.stack([occ & (d > P1 * tol) for tol in self.tolerances_k], axis=1),
+            "miss_k": d / P1,
         }
-        out["ener_per_day_kwh"] = out["ener_tot_kwh"] / out["n_days"] if s.n_ticks else float("nan")
-        for j, suf in enumerate(self._suffixes):
-            out[f"disc_pct_pooled{suf}"] = self._pct(s.miss[j], s.occ)
-        for r, room in enumerate(self.room_ids):
-            for j, suf in enumerate(self._suffixes):
-                out[f"disc_pct_{room}{suf}"] = self._pct(s.miss[j, r:r + 1], s.occ[r:r + 1])
-        out["occ_samples_pooled"] = float(s.occ.sum())
-        for r, room in enumerate(self.room_ids):
-            out[f"occ_samples_{room}"] = float(s.occ[r])
-        per_room_kh = s.miss_k_ticks * h
-        out["tdis_kh"] = float(per_room_kh.mean()) if per_room_kh.size else float("nan")
-        for r, room in enumerate(self.room_ids):
-            out[f"tdis_{room}_kh"] = float(per_room_kh[r])
-        out["disc_max_k"] = s.max_miss_k
+        lo, hi = self.room_limits_c
+        t_oc = np.asarray(part.t_oc_c, dtype=float)
+        t_un = np.asarray(part.t_un_c, dtype=float)
+        cold = np.maximum(lo - np.fmin(t_oc, t_un), 0.0)
+        hot = np.maximum(np.fmax(t_oc, t_un) - hi, 0.0)
+        rows["lim_k"] = np.nan_to_num(np.maximum(cold, hot), nan=0.0)
+        if self.iso is not None and comfort.iso is not None:
+            iso = comfort.iso
+            lo_b, hi_b = self._iso_bounds  # type: ignore[misc]
+            valid = occ & ~iso.invalid
+            p = np.where(valid, iso.pmv, 0.0)
+            rows["iso_valid"] = valid
+            rows["iso_miss"] = valid & ((p < lo_b) | (p > hi_b))
+            rows["iso_catb"] = valid & (np.abs(p) > CATEGORY_B_PMV)
+            rows["iso_nan"] = occ & iso.invalid
+            rows["iso_reason"] = np.stack([(iso.reasons[r] & occ).sum(axis=1) for r in ISO_REASONS], axis=1)
+        return rows
+
+    def _reduce(self, parts: list[dict[str, np.ndarray]]) -> dict[int, WindowStats]:
+        """Sums of buffered rows, per day (a chunk never straddles a day)."""
+        rows = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+        out: dict[int, WindowStats] = {}
+        for di in np.unique(rows["day"]):
+            m = rows["day"] == di
+            s = WindowStats(len(self.room_ids), len(self.tolerances_k))
+            s.n_ticks = int(m.sum())
+            s.power, s.heating, s.cooling, s.fan, s.spot = (float(v) for v in rows["power"][m].sum(axis=0))
+            o = rows["occ"][m]
+            s.occ = o.sum(axis=0).astype(np.int64)
+            s.miss = rows["miss"][m].sum(axis=0).astype(np.int64)
+            mk = rows["miss_k"][m]
+            s.miss_k_ticks = mk.sum(axis=0)
+            s.max_miss_k = float(mk[o].max()) if o.any() else float("nan")
+            lk = rows["lim_k"][m]
+            s.lim_k_ticks = lk.sum(axis=0)
+            s.lim_max_k = float(lk.max()) if lk.size else 0.0
+            if "iso_valid" in rows:
+                s.iso_valid = rows["iso_valid"][m].sum(axis=0).astype(np.int64)
+                s.iso_miss = rows["iso_miss"][m].sum(axis=0).astype(np.int64)
+                s.iso_catb = rows["iso_catb"][m].sum(axis=0).astype(np.int64)
+                s.iso_nan = rows["iso_nan"][m].sum(axis=0).astype(np.int64)
+                s.iso_reason = rows["iso_reason"][m].sum(axis=0).astype(np.int64)
+            out[int(di)] = s
         return out
+
+    def _flush(self) -> None:
+        if self._buf:
+            for di, s in self._reduce(self._buf).items():
+                self._days.setdefault(di, WindowStats(len(self.room_ids), len(self.tolerances_k))).add(s)
+        self._buf, self._buf_chunk, self._buf_n = [], None, 0
+
+    # -- results ---------------------------------------------------------------------------
+    def _day_stats(self) -> dict[int, WindowStats]:
+        """Per-day sums including the buffered partial chunk (the accumulator is not changed)."""
+        days = {}
+        for di, s in self._days.items():
+            c = WindowStats(len(self.room_ids), len(self.tolerances_k))
+            c.add(s)
+            days[di] = c
+        if self._buf:
+            for di, s in self._reduce(self._buf).items():
+                days.setdefault(di, WindowStats(len(self.room_ids), len(self.tolerances_k))).add(s)
+        return days
+
+    def _values(self, s: WindowStats, specs: Iterable[KpiSpec]) -> dict[str, tuple[float, KpiSpec, Ctx]]:
+        tick_h = self.tick_s / 3600.0
+        out: dict[str, tuple[float, KpiSpec, Ctx]] = {}
+        for spec in specs:
+            for key, ctx in expand_keys(spec, self.room_ids, self._suffixes):
+                ctx = replace(ctx, tick_h=tick_h)
+                out[key] = (float(spec.value(s, ctx)), spec, ctx)
+        return out
+
+    def _specs(self) -> list[KpiSpec]:
+        return [s for s in RUN_KPIS if self.iso is not None or not s.needs_iso]
+
+    def _evaluate(self) -> tuple[dict[str, tuple[float, KpiSpec, Ctx]], dict[int, WindowStats], WindowStats]:
+        days = self._day_stats()
+        tot = WindowStats(len(self.room_ids), len(self.tolerances_k))
+        for di in sorted(days):
+            tot.add(days[di])
+        values = self._values(tot, self._specs())
+        if len(days) > 1:
+            daily = [s for s in self._specs() if s.per_day]
+            for di in sorted(days):
+                for key, v in self._values(days[di], daily).items():
+                    values[f"day{di}_{key}"] = v
+        return values, days, tot
 
     def result(self) -> dict[str, float]:
         """The KPI dict (docs/kpis.md) of the ticks seen so far."""
-        out = self._stats_kpis(self._total())
-        if len(self._days) > 1:
-            for di in sorted(self._days):
-                day = self._stats_kpis(self._days[di])
-                out[f"day{di}_ener_tot_kwh"] = day["ener_tot_kwh"]
-                for suf in self._suffixes:
-                    out[f"day{di}_disc_pct_pooled{suf}"] = day[f"disc_pct_pooled{suf}"]
-                out[f"day{di}_tdis_kh"] = day["tdis_kh"]
-        return out
+        return {k: v for k, (v, _, _) in self._evaluate()[0].items()}
+
+    def units(self) -> dict[str, str]:
+        """Unit of every key of :meth:`result`, from the declarations."""
+        return {k: spec.unit for k, (_, spec, _) in self._evaluate()[0].items()}
 
     def notes(self) -> dict[str, str]:
         """Reasons for NaN KPIs and remarks (partial days, warm-up skipped)."""
-        res = self.result()
+        values, days, tot = self._evaluate()
         notes: dict[str, str] = {}
-        for k, v in res.items():
-            if isinstance(v, float) and math.isnan(v):
-                if k == "ener_per_day_kwh":
-                    notes[k] = "empty window"
-                else:
-                    notes[k] = "no occupied sample"
-        for di, s in sorted(self._days.items()):
+        for k, (v, spec, ctx) in values.items():
+            if math.isnan(v):
+                notes[k] = spec.nan_note(tot, ctx)
+        for di, s in sorted(days.items()):
             if s.n_ticks < self.ticks_per_day:
                 notes[f"day{di}"] = f"partial day: {s.n_ticks} of {self.ticks_per_day} ticks"
         if self.warmup_days:
             notes["warmup"] = f"the first {self.warmup_days} day(s) are warm-up and not evaluated"
         if self._n_seen == 0:
             notes["window"] = "no ticks"
+        if self.iso is not None and tot.iso_nan.sum():
+            n_nan, n_occ = int(tot.iso_nan.sum()), int(tot.occ.sum())
+            why = ", ".join(f"{name}: {int(c)}" for name, c in zip(ISO_REASONS, tot.iso_reason) if c)
+            notes["iso_nan_occ_samples"] = (f"{n_nan} of {n_occ} occupied samples have no ISO PMV (outside the "
+                                            f"ISO 7730 limits; samples per failed limit: {why}); they are excluded "
+                                            "from the disc_pct_iso_* KPIs")
         return notes
 
 
-def _sum_checked(values: np.ndarray, name: str, run_id: str) -> float:
+def _checked(values: ArrayLike, name: str, run_id: str) -> np.ndarray:
     v = np.asarray(values, dtype=float)
     if np.isnan(v).any():
         raise ValueError(f"run {run_id}: {name} has NaN values; energy is undefined")
-    return float(v.sum())
+    return v
 
 
 def compute_kpis(run: RunData, *, warmup_days: int | None = None,
                  tolerances_k: Iterable[float] = DEFAULT_TOLERANCES_K) -> dict[str, float]:
-    """All run KPIs of docs/kpis.md in one pass, keyed by stable short names.
+    """All linear-PMV run KPIs of docs/kpis.md in one pass, keyed by stable short names.
 
     Parameters
     ----------
@@ -521,29 +633,19 @@ def compute_kpis(run: RunData, *, warmup_days: int | None = None,
     Returns
     -------
     dict of floats: ``ener_tot_kwh``, ``disc_pct_pooled``, ``disc_pct_pooled_tol001``,
-    ``disc_pct_<room>``, ``tdis_kh``, ... (per-day ``day<d>_...`` when the window spans several
-    days). NaN where undefined; :meth:`KpiAccumulator.notes` gives the reasons.
+    ``disc_pct_<room>``, ``tdis_kh``, ``lim_viol_kh``, ... (per-day ``day<d>_...`` when the
+    window spans several days). NaN where undefined; :meth:`KpiAccumulator.notes` gives the
+    reasons. The ISO KPIs need ``KpiAccumulator(..., iso=...)`` (the analyser's report).
     """
     return KpiAccumulator.for_run(run, tolerances_k=tolerances_k, warmup_days=warmup_days).update(run).result()
 
 
-def kpi_unit(key: str) -> str:
-    """Unit of a KPI key (docs/kpis.md)."""
-    base = re.sub(r"^day\d+_", "", key)
-    if base == "ener_per_day_kwh":
-        return "kWh/day"
-    if base.startswith("ener_") or base.endswith("_kwh") and not base.startswith("tdis"):
-        return "kWh"
-    if base.startswith("disc_pct") or base.endswith("_pct"):
-        return "%"
-    if base == "tdis_kh":
-        return "K h/room"
-    if base.startswith("tdis_") and base.endswith("_kh"):
-        return "K h"
-    if base == "disc_max_k":
-        return "K"
-    if base.startswith("occ_samples") or base.endswith("_samples"):
-        return "samples"
-    if base == "n_days":
-        return "day"
-    return ""
+def iso_discomfort_kpis(run: RunData, iso: IsoPmvResult, *,
+                        warmup_days: int | None = None) -> tuple[dict[str, float], dict[str, str]]:
+    """The ISO-based KPIs of a run (docs/kpis.md §3.5) from its ISO PMV, and their notes."""
+    acc = KpiAccumulator.for_run(run, warmup_days=warmup_days, iso=iso.assumptions)
+    acc.update(run, ComfortSeries(pmv_series(run.t_oc_c, run.fan_speed_m_s), iso))
+    keys = {k for s in RUN_KPIS if s.needs_iso for k, _ in expand_keys(s, run.room_ids, acc._suffixes)}
+    res = acc.result()
+    notes = acc.notes()
+    return {k: v for k, v in res.items() if k in keys}, {k: v for k, v in notes.items() if k in keys}
