@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from tqdm import tqdm
 
@@ -27,7 +27,14 @@ class DeadlockError(RuntimeError):
 
 
 def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
-                  on_tick: Callable[[int], None] | None = None) -> Path:
+                  on_tick: Callable[[int], None] | None = None,
+                  observers: Sequence[Callable[[str, Any], None]] = ()) -> Path:
+    """Run a scenario in this process and record it to ``out_path`` (MCAP).
+
+    ``observers`` are called as ``observer(topic_suffix, decoded_msg)`` for every routed
+    message, in routing order, with their own decoded copy (what the logger records) - e.g. a
+    streaming KPI accumulator, so KPIs need no read-back of the recording.
+    """
     run_id = sc.run_id
     names = service_names(sc)
     cores: dict[str, ServiceCore] = {n: make_core(n, sc, run_id, out_path) for n in names}
@@ -39,6 +46,10 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     def route(suffix: str, msg: Any) -> None:
         raw = encode(msg)
         cls = topic_type(suffix)
+        if observers:
+            seen = decode(raw, cls)
+            for observer in observers:
+                observer(suffix, seen)
         names_for = subscribers.get(suffix)
         if names_for is None:
             names_for = subscribers[suffix] = [
