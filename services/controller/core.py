@@ -15,7 +15,7 @@ import logging
 import numpy as np
 
 from thermalsim.control.base import ControllerContext, Decision, Observation
-from thermalsim.control.registry import make_controller
+from thermalsim.control.registry import controller_spec, make_controller, restrict_observation
 from thermalsim.control.schedule import ScheduleController
 from thermalsim.protocols import AhuCommand, ErrorReport
 from thermalsim.runtime.core import Outbound, ServiceCore
@@ -77,14 +77,14 @@ class ControllerCore(ServiceCore):
         wf = self.inbox.get("weather/forecast", tick)
         of = self.inbox.get("occupancy/forecast", tick)
         fan, heat = self._spot_prev(tick)
-        return Observation(
+        return restrict_observation(Observation(
             tick=tick, sim_time_s=tick * TICK_S, local_time=self.ctx.local_time(tick * TICK_S),
             t_oc_c=np.array(rooms.t_oc_c), t_un_c=np.array(rooms.t_un_c), t_base_c=np.array(rooms.t_base_c),
             delta_k=np.array(rooms.delta_k), occupied_now=np.array(occ.occupied, dtype=np.uint8),
             occupied_recent=self.recent.copy(), t_out_now_c=float(self.inbox.get("weather/actual", tick).t_out_c),
             weather_forecast_c=np.array(wf.t_out_c), occupancy_forecast=np.array(of.occupied, dtype=np.uint8),
             spot_fan_m_s=fan, spot_heater_duty=heat, previous=self.previous,
-        )
+        ), controller_spec(self.sc.controller))
 
     def step(self, tick: int) -> list[Outbound]:
         out: list[Outbound] = []

@@ -29,7 +29,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from thermalsim.campaign.plan import Campaign, RunSpec
-from thermalsim.outputs import OutputError, ensure_dir, write_bytes, write_text
+from thermalsim.outputs import OutputError, atomic_path, ensure_dir, write_bytes, write_text
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +37,8 @@ RUNS_DIR = "runs"
 FAILED_DIR = "failed"
 ID_COLUMNS = ["key", "date", "strategy", "controller", "spot", "error_pct", "pattern", "weather_uncertainty",
               "shared_from", "run_id"]
-COST_COLUMNS = ["cpu_sim_s", "cpu_kpi_s", "cpu_total_s", "wall_s", "disk_bytes"]
+COST_COLUMNS = ["cpu_sim_s", "cpu_kpi_s", "cpu_total_s", "wall_s", "disk_bytes", "n_error_reports",
+                "n_fallback_decisions"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -118,7 +119,8 @@ def execute_run(text: str, key: str, keep_mcap: str = "all", plots: bool = False
             files["kpis.json"] = (json.dumps(doc, indent=2, allow_nan=False) + "\n").encode("utf-8")
             cpu2 = time.process_time()
             cost = {"cpu_sim_s": cpu1 - cpu0, "cpu_kpi_s": cpu2 - cpu1, "cpu_total_s": cpu2 - cpu0,
-                    "wall_s": time.perf_counter() - wall0}
+                    "wall_s": time.perf_counter() - wall0, "n_error_reports": float(stream.n_error_reports),
+                    "n_fallback_decisions": float(stream.n_fallback_decisions)}
             return RunOutput(key, sc.run_id, True, files, doc["kpis"], cost)
         except Exception as exc:  # noqa: BLE001 - reported with its reason, the sweep goes on
             reason = f"{type(exc).__name__}: {exc}"
@@ -312,6 +314,9 @@ def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, prog
             outputs = _dask(todo, c, client, window=4 * max(n_workers, len(client.scheduler_info()["workers"]) or 1))
         for out in outputs:
             if out.ok:
+                if out.cost.get("n_fallback_decisions") or out.cost.get("n_error_reports"):
+                    log.warning("run %s: %d controller fallback decision(s), %d error report(s); see its recording",
+                                out.key, out.cost.get("n_fallback_decisions", 0), out.cost.get("n_error_reports", 0))
                 nbytes = _write_run_folder(out_dir / RUNS_DIR / out.key, out.files)
                 done[out.key] = json.loads(out.files["kpis.json"])
                 costs[out.key] = {**out.cost, "disk_bytes": float(nbytes)}
@@ -338,7 +343,6 @@ def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, prog
         log.error("%d run(s) failed; reasons in %s", len(failures), with_failures)
     elif with_failures.exists():
         with_failures.unlink()
-    from thermalsim.outputs import atomic_path
     with atomic_path(out_dir / "results.csv") as tmp:
         table.to_csv(tmp, index=False)
     return SweepResult(table, n_before, len(todo), failures, redone)

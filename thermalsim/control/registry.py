@@ -96,3 +96,11 @@ def controller_spec(name: str) -> ControllerSpec:
 
 def make_controller(name: str, ctx: ControllerContext) -> Controller:
     return controller_spec(name).factory(ctx)
+
+
+def restrict_observation(obs: Observation, spec: ControllerSpec) -> Observation:
+    """The observation as the controller declared it reads it: every field it does not
+    consume is replaced by None, so a controller that reads an undeclared field fails loudly
+    (and a campaign may rely on the declaration to share runs, thermalsim/campaign/plan.py)."""
+    hidden = {f: None for f in OBSERVATION_FIELDS - spec.consumes - _ALWAYS}
+    return dataclasses.replace(obs, **hidden) if hidden else obs

@@ -66,12 +66,18 @@ class StreamingKpis:
         self._next = 0                    # first tick not yet handed over
         self.last_ahu_tick = -1
         self.n_messages = 0
+        self.n_error_reports = 0          # ErrorReport messages (a service rejected something)
+        self.n_fallback_decisions = 0     # controller decisions not taken by the controller itself
         self._room_index = {r: i for i, r in enumerate(info.room_ids)}
 
     # -- observer ------------------------------------------------------------------------------
     def __call__(self, suffix: str, msg: Any) -> None:
         name = getattr(type(msg), "SCHEMA_NAME", "")
         k = int(getattr(msg, "tick", -1))
+        if name == "thermalsim.ErrorReport":
+            self.n_error_reports += 1
+        elif name == "thermalsim.AhuCommand" and getattr(msg, "status", "ok") != "ok":
+            self.n_fallback_decisions += 1
         if k < 0 or k >= self.info.n_ticks or k < self._next:
             return
         self.n_messages += 1
