@@ -221,10 +221,14 @@ def test_robustness_by_hand():
 def test_bootstrap_interval_over_days():
     from thermalsim.campaign.analysis import bootstrap_ci
     t = pd.DataFrame({"date": [f"d{i}" for i in range(10)], "v": np.arange(10.0)})
-    est, lo, hi = bootstrap_ci(t, lambda x: float(x["v"].mean()), n_boot=500)
+    est, lo, hi = bootstrap_ci(t, value="v", n_boot=500)
     assert est == 4.5 and lo < 4.5 < hi and 2.0 < lo and hi < 7.0
-    one = bootstrap_ci(t.iloc[:1], lambda x: float(x["v"].mean()))
+    slow = bootstrap_ci(t, lambda x: float(x["v"].mean()), n_boot=500)
+    assert slow == (est, lo, hi)                     # same resamples, same interval
+    one = bootstrap_ci(t.iloc[:1], value="v")
     assert one[0] == 0.0 and math.isnan(one[1])
+    t["inside"], t["runs"] = 1.0, 2.0
+    assert bootstrap_ci(t, num="inside", den="runs", n_boot=100)[:3] == (50.0, 50.0, 50.0)
 
 
 def test_claims_on_hand_made_tables():

@@ -75,27 +75,51 @@ def perfect_prediction_table(table: pd.DataFrame) -> pd.DataFrame:
     return t.groupby("strategy").agg(**agg).reset_index()
 
 
-def bootstrap_ci(values_by_day: pd.DataFrame, stat: Callable[[pd.DataFrame], float], *, n_boot: int = 2000,
+def bootstrap_ci(per_day: pd.DataFrame, stat: Callable[[pd.DataFrame], float] | None = None, *,
+                 value: str | None = None, num: str | None = None, den: str | None = None, n_boot: int = 2000,
                  seed: int = 2018, level: float = 0.95) -> tuple[float, float, float]:
-    """(estimate, low, high): ``stat`` on the per-day rows and its percentile bootstrap
-    interval, resampling whole days with replacement (seeded). One day: (estimate, nan, nan)."""
-    dates = np.array(sorted(values_by_day["date"].unique()))
-    est = float(stat(values_by_day))
-    if len(dates) < 2:
-        return est, float("nan"), float("nan")
+    """(estimate, low, high): a statistic over days and its percentile bootstrap interval,
+    resampling whole days with replacement (seeded; ``n_boot`` resamples).
+
+    ``per_day`` has one row per date. The statistic is the mean of column ``value`` over days,
+    or the ratio sum(num) / sum(den) in percent (e.g. runs inside the acceptable region), or,
+    with ``stat``, any function of a per-day frame (slower). One day: (estimate, nan, nan).
+    """
+    n = len(per_day)
+    if n == 0:
+        return float("nan"), float("nan"), float("nan")
     rng = np.random.default_rng(seed)
-    groups = {d: g for d, g in values_by_day.groupby("date")}
-    draws = []
-    for _ in range(n_boot):
-        pick = rng.choice(dates, size=len(dates), replace=True)
-        sample = pd.concat([groups[d].assign(date=f"{d}#{i}") for i, d in enumerate(pick)], ignore_index=True)
-        v = stat(sample)
-        if np.isfinite(v):
-            draws.append(v)
-    if not draws:
+    idx = rng.integers(0, n, size=(n_boot, n)) if n > 1 else None
+    if value is not None:
+        v = per_day[value].to_numpy(float)
+        est = float(np.mean(v))
+        draws = v[idx].mean(axis=1) if idx is not None else None
+    elif num is not None and den is not None:
+        a, b = per_day[num].to_numpy(float), per_day[den].to_numpy(float)
+        est = 100.0 * a.sum() / b.sum() if b.sum() else float("nan")
+        if idx is not None:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                draws = 100.0 * a[idx].sum(axis=1) / b[idx].sum(axis=1)
+        else:
+            draws = None
+    elif stat is not None:
+        est = float(stat(per_day))
+        draws = np.array([stat(per_day.iloc[i]) for i in idx]) if idx is not None else None
+    else:
+        raise ValueError("give value=, num= and den=, or stat=")
+    if draws is None:
+        return est, float("nan"), float("nan")
+    draws = draws[np.isfinite(draws)]
+    if draws.size == 0:
         return est, float("nan"), float("nan")
     lo, hi = np.percentile(draws, [50 * (1 - level), 100 - 50 * (1 - level)])
     return est, float(lo), float(hi)
+
+
+def per_day_means(table: pd.DataFrame, strategy: str, level: float, col: str) -> pd.DataFrame:
+    """One row per date: the mean of ``col`` over the strategy's runs at that level."""
+    g = table[(table["strategy"] == strategy) & (table["error_pct"] == level)]
+    return g.groupby("date", as_index=False)[col].mean()
 
 
 def write_tables(table: pd.DataFrame, out_dir: Path) -> dict[str, Path]:

@@ -18,13 +18,11 @@ the nominal variants ``mpc-ns-nominal``, ``mpc-sa-nominal``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
-
 import numpy as np
 import pandas as pd
 
 from thermalsim.campaign.analysis import (
-    DISC, DISC_TOL_PP, ENERGY, ENERGY_TOL_KWH, bootstrap_ci, per_day_robustness,
+    DISC, DISC_TOL_PP, ENERGY, ENERGY_TOL_KWH, bootstrap_ci, per_day_means, per_day_robustness,
 )
 
 NS, SA = "mpc-ns", "mpc-sa"
@@ -51,11 +49,9 @@ def _ci(est: float, lo: float, hi: float, unit: str = "", fmt: str = ".1f") -> s
     return s
 
 
-def _mean_of(col: str, strategy: str, level: float) -> Callable[[pd.DataFrame], float]:
-    def f(t: pd.DataFrame) -> float:
-        g = t[(t["strategy"] == strategy) & (t["error_pct"] == level)]
-        return float(g.groupby("date")[col].mean().mean()) if len(g) else float("nan")
-    return f
+def _mean_ci(t: pd.DataFrame, col: str, strategy: str, level: float, n_boot: int) -> tuple[float, float, float]:
+    """Mean over days of the day's mean of ``col``, with its bootstrap interval."""
+    return bootstrap_ci(per_day_means(t, strategy, level, col), value=col, n_boot=n_boot)
 
 
 def _has(t: pd.DataFrame, *strategies: str) -> bool:
@@ -73,8 +69,8 @@ def claim1(winter: pd.DataFrame, summer: pd.DataFrame, n_boot: int) -> Claim:
         return Claim(1, "both", paper, "-", "not tested")
     parts, signs = [], []
     for s in common:
-        w = bootstrap_ci(winter, _mean_of(ENERGY, s, 0.0), n_boot=n_boot)
-        su = bootstrap_ci(summer, _mean_of(ENERGY, s, 0.0), n_boot=n_boot)
+        w = _mean_ci(winter, ENERGY, s, 0.0, n_boot)
+        su = _mean_ci(summer, ENERGY, s, 0.0, n_boot)
         parts.append(f"{s}: winter {_ci(*w, ' kWh')} vs summer {_ci(*su, ' kWh')}")
         separated = np.isfinite(w[1]) and np.isfinite(su[2]) and w[1] > su[2]
         signs.append(2 if separated else (1 if w[0] > su[0] else 0))
@@ -91,8 +87,7 @@ def claim2(t: pd.DataFrame, season: str, n_boot: int) -> Claim:
     base = "schedule-setback" if _has(t, "schedule-setback") else ("schedule" if _has(t, "schedule") else None)
     if base is None or not _has(t, NS, SA):
         return Claim(2, season, paper, "-", "not tested")
-    m = {s: (bootstrap_ci(t, _mean_of(ENERGY, s, 0.0), n_boot=n_boot), bootstrap_ci(t, _mean_of(DISC, s, 0.0),
-                                                                                    n_boot=n_boot))
+    m = {s: (_mean_ci(t, ENERGY, s, 0.0, n_boot), _mean_ci(t, DISC, s, 0.0, n_boot))
          for s in [base, "schedule", "reactive", NS, SA] if _has(t, s)}
     e = {s: v[0][0] for s, v in m.items()}
     d = {s: v[1][0] for s, v in m.items()}
@@ -121,14 +116,14 @@ def _robust_ci(per_day: pd.DataFrame, strategy: str, level: float, col: str, n_b
     g = per_day[(per_day["strategy"] == strategy) & (per_day["error_pct"] == level)]
     if g.empty:
         return float("nan"), float("nan"), float("nan")
-    return bootstrap_ci(g, lambda x: float(x[col].mean()), n_boot=n_boot)
+    return bootstrap_ci(g, value=col, n_boot=n_boot)
 
 
 def _inside_ci(per_day: pd.DataFrame, strategy: str, level: float, n_boot: int) -> tuple[float, float, float]:
     g = per_day[(per_day["strategy"] == strategy) & (per_day["error_pct"] == level)]
     if g.empty:
         return float("nan"), float("nan"), float("nan")
-    return bootstrap_ci(g, lambda x: 100.0 * float(x["n_inside"].sum()) / float(x["n_runs"].sum()), n_boot=n_boot)
+    return bootstrap_ci(g, num="n_inside", den="n_runs", n_boot=n_boot)
 
 
 def _claim3_verdict(ns_lo: float, ns_hi: float, sa_hi: float) -> tuple[str, bool, bool]:
@@ -214,8 +209,8 @@ def claim5(winter: pd.DataFrame, summer: pd.DataFrame, n_boot: int) -> Claim:
     if not (_has(winter, SA) and _has(summer, SA)) or not _levels(winter) or not _levels(summer):
         return Claim(5, "both", paper, "-", "not tested")
     hw, hs = _levels(winter)[-1], _levels(summer)[-1]
-    w = bootstrap_ci(winter, _mean_of(DISC, SA, hw), n_boot=n_boot)
-    s = bootstrap_ci(summer, _mean_of(DISC, SA, hs), n_boot=n_boot)
+    w = _mean_ci(winter, DISC, SA, hw, n_boot)
+    s = _mean_ci(summer, DISC, SA, hs, n_boot)
     ours = f"SA discomfort at {hs:g} %: summer {_ci(*s, ' %')}, winter {_ci(*w, ' %')}"
     separated = np.isfinite(w[1]) and np.isfinite(s[2]) and s[2] < w[1]
     verdict = "agrees" if separated else ("partly" if s[0] < w[0] else "differs")

@@ -120,7 +120,7 @@ def execute_run(text: str, key: str, keep_mcap: str = "all", plots: bool = False
             cpu2 = time.process_time()
             cost = {"cpu_sim_s": cpu1 - cpu0, "cpu_kpi_s": cpu2 - cpu1, "cpu_total_s": cpu2 - cpu0,
                     "wall_s": time.perf_counter() - wall0, "n_error_reports": float(stream.n_error_reports),
-                    "n_fallback_decisions": float(stream.n_fallback_decisions)}
+                    "n_fallback_decisions": float(stream.n_fallback_decisions), "worker_pid": float(os.getpid())}
             return RunOutput(key, sc.run_id, True, files, doc["kpis"], cost)
         except Exception as exc:  # noqa: BLE001 - reported with its reason, the sweep goes on
             reason = f"{type(exc).__name__}: {exc}"
