@@ -260,3 +260,38 @@ def test_claims_on_hand_made_tables():
     assert c3.verdict == "differs" and "failed the ±20 kWh limit" in c3.mechanism   # both stay at 100 %
     md = claims_markdown(claims)
     assert md.startswith("| # | paper |") and "agrees" in md and len(claims) == 10
+
+
+def test_report_tables_match_the_stored_runs(tmp_path):
+    """`thermalsim report` on a campaign folder: every table is recomputed here from the runs'
+    own kpis.json files, and the page links only to files beside it (opens offline)."""
+    import re
+
+    from thermalsim.cli import main
+
+    camp = make_campaign(tmp_path, 'dates = [2016-01-12, 2016-01-13]\nstrategies = ["schedule", "reactive"]\n'
+                         'error_pct = [0, 20]\npatterns = 2\nworkers = 1\n', hours=11.0)
+    assert main(["sweep", str(camp), "--out", str(tmp_path / "camp"), "--no-progress", "--no-report"]) == 0
+    assert main(["report", str(tmp_path / "camp"), "--bootstrap", "200"]) == 0
+    report = tmp_path / "camp" / "report"
+    page = (report / "index.html").read_text()
+    # recompute from the stored runs
+    docs = {p.name: json.loads((p / "kpis.json").read_text()) for p in (tmp_path / "camp" / RUNS_DIR).iterdir()}
+    perfect = pd.read_csv(report / "winter_perfect_prediction.csv").set_index("strategy")
+    for strat in ("schedule", "reactive"):
+        ours = [docs[f"{d}_{strat}_e0_p0"]["kpis"] for d in ("2016-01-12", "2016-01-13")]
+        e = np.mean([k["ener_tot_kwh"] for k in ours])
+        dd = np.mean([k["disc_pct_pooled"] for k in ours])
+        assert perfect.loc[strat, "energy_mean_kwh"] == pytest.approx(e, rel=1e-12)
+        assert perfect.loc[strat, "disc_mean_pct"] == pytest.approx(dd, rel=1e-12)
+        assert f"{e:.2f}" in page
+    rob = pd.read_csv(report / "winter_robustness.csv")
+    assert set(rob["error_pct"]) == {20.0} and rob["shared"].all() and (rob["robust_mean_pct"] == 100.0).all()
+    costs = pd.read_csv(report / "winter_costs.csv").set_index("strategy")
+    assert costs.loc["schedule", "simulated"] == 2 and costs.loc["schedule", "shared"] == 4
+    assert (costs["cpu_per_run_s"] > 0).all()
+    claims = pd.read_csv(report / "claims.csv")
+    assert set(claims["number"]) == {2, 3, 4, 6} and (claims["verdict"] == "not tested").all()
+    links = re.findall(r"(?:src|href)='([^']+)'", page)
+    assert links and all(not re.match(r"[a-z]+://", link) and (report / link).exists() for link in links)
+    assert all((report / f).exists() for f in ("winter_energy_discomfort.png", "claims.csv"))
