@@ -102,7 +102,7 @@ def iso_assumptions(season: str, *, met: float = 1.1, clo: float | None = None, 
 
 
 def iso_pmv_of(t_oc_c: np.ndarray, fan_speed_m_s: np.ndarray, t_low_c: np.ndarray, t_high_c: np.ndarray,
-               a: IsoAssumptions) -> IsoPmvResult:
+               a: IsoAssumptions, *, bounds: tuple[np.ndarray, np.ndarray] | None = None) -> IsoPmvResult:
     """ISO 7730 PMV of each (tick, room) sample and the band's ISO bounds (pure; arrays in, arrays out).
 
     Parameters
@@ -111,6 +111,7 @@ def iso_pmv_of(t_oc_c: np.ndarray, fan_speed_m_s: np.ndarray, t_low_c: np.ndarra
     fan_speed_m_s : (n_ticks, n_rooms) SPOT fan air speed [m/s]
     t_low_c, t_high_c : (n_rooms,) still-air comfort band [degC]
     a : the assumed inputs (met, clo, humidity, radiant temperature, still air)
+    bounds : the band's ISO bounds when already known (:func:`iso_band_bounds` of the same band)
     """
     t = np.asarray(t_oc_c, dtype=float)
     shape = t.shape
@@ -133,7 +134,7 @@ def iso_pmv_of(t_oc_c: np.ndarray, fan_speed_m_s: np.ndarray, t_low_c: np.ndarra
     n_rooms = shape[1] if len(shape) == 2 else 1
     t_low = np.broadcast_to(np.asarray(t_low_c, dtype=float), (n_rooms,))
     t_high = np.broadcast_to(np.asarray(t_high_c, dtype=float), (n_rooms,))
-    b_low, b_high = iso_band_bounds(t_low, t_high, a)
+    b_low, b_high = bounds if bounds is not None else iso_band_bounds(t_low, t_high, a)
     return IsoPmvResult(
         pmv=lim.reshape(shape), pmv_low=b_low, pmv_high=b_high,
         invalid=invalid.reshape(shape), reasons={k: m.reshape(shape) for k, m in reasons.items()}, assumptions=a,

@@ -321,12 +321,14 @@ class ComfortSeries:
     iso: IsoPmvResult | None = None
 
 
-def comfort_series(run: RunData, iso: IsoAssumptions | None = None) -> ComfortSeries:
-    """Linear PMV (Eq. 11) and, with ``iso`` assumptions, the ISO 7730 PMV of a run's samples."""
+def comfort_series(run: RunData, iso: IsoAssumptions | None = None, *,
+                   iso_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> ComfortSeries:
+    """Linear PMV (Eq. 11) and, with ``iso`` assumptions, the ISO 7730 PMV of a run's samples
+    (``iso_bounds``: the band's ISO bounds when already computed)."""
     pmv = pmv_series(run.t_oc_c, run.fan_speed_m_s)
     iso_result = None
     if iso is not None:
-        iso_result = iso_pmv_of(run.t_oc_c, run.fan_speed_m_s, run.t_low_c, run.t_high_c, iso)
+        iso_result = iso_pmv_of(run.t_oc_c, run.fan_speed_m_s, run.t_low_c, run.t_high_c, iso, bounds=iso_bounds)
     return ComfortSeries(pmv, iso_result)
 
 
@@ -450,7 +452,7 @@ class KpiAccumulator:
             raise ValueError(f"slice of run {part.run_id} starts at sim_time_s={int(ts[0])}, expected {self._next_s} "
                              "(slices must be consecutive, without gaps or overlaps)")
         if comfort is None:
-            comfort = comfort_series(part, self.iso)
+            comfort = comfort_series(part, self.iso, iso_bounds=self._iso_bounds)
         if comfort.pmv.shape != (n, len(self.room_ids)):
             raise ValueError(f"slice of run {part.run_id}: PMV has shape {comfort.pmv.shape}, expected "
                              f"{(n, len(self.room_ids))}")

@@ -58,12 +58,13 @@ class StreamingKpis:
     batch_ticks : complete ticks handed over at once (any value gives the same KPIs)
     """
 
-    def __init__(self, info: RunInfo, accumulator: KpiAccumulator, *, batch_ticks: int = 240):
+    def __init__(self, info: RunInfo, accumulator: KpiAccumulator, *, batch_ticks: int = 1440):
         self.info = info
         self.acc = accumulator
         self.batch_ticks = int(batch_ticks)
         self._ticks: dict[int, _Tick] = {}
         self._next = 0                    # first tick not yet handed over
+        self._ready = 0                   # ticks [_next, _ready) are complete
         self.last_ahu_tick = -1
         self.n_messages = 0
         self.n_error_reports = 0          # ErrorReport messages (a service rejected something)
@@ -105,8 +106,9 @@ class StreamingKpis:
         if final:
             end = self.last_ahu_tick + 1        # as the reader: ticks up to the last AHU state
         else:
-            while self._complete(self._ticks.get(end)):
-                end += 1
+            while self._complete(self._ticks.get(self._ready)):
+                self._ready += 1
+            end = self._ready
             if end - self._next < self.batch_ticks:
                 return
         if end > self._next:
@@ -115,6 +117,7 @@ class StreamingKpis:
             for k in ticks:
                 self._ticks.pop(k, None)
             self._next = end
+            self._ready = max(self._ready, end)
 
     def _slice(self, ticks: Sequence[int]) -> RunData:
         """The ticks as a RunData slice, with the reader's fill values for anything missing."""

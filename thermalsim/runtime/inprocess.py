@@ -32,7 +32,7 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     """Run a scenario in this process and record it to ``out_path`` (MCAP).
 
     ``observers`` are called as ``observer(topic_suffix, decoded_msg)`` for every routed
-    message, in routing order, with their own decoded copy (what the logger records) - e.g. a
+    message, in routing order, with the logger's decoded copy (what the recording holds) - e.g. a
     streaming KPI accumulator, so KPIs need no read-back of the recording.
     """
     run_id = sc.run_id
@@ -46,20 +46,22 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     def route(suffix: str, msg: Any) -> None:
         raw = encode(msg)
         cls = topic_type(suffix)
-        if observers:
-            seen = decode(raw, cls)
-            for observer in observers:
-                observer(suffix, seen)
         names_for = subscribers.get(suffix)
         if names_for is None:
             names_for = subscribers[suffix] = [
                 n for n, core in cores.items() if any(suffix_matches(p, suffix) for p in core.subscriptions)]
+        recorded = None
         for n in names_for:
             m = decode(raw, cls)        # every subscriber decodes its own copy, as over Zenoh
             if n == "logger":
                 logger.accept_raw(suffix, m, raw)  # type: ignore[attr-defined]
+                recorded = m
             else:
                 cores[n].accept(suffix, m)
+        if observers:                   # the logger's copy: exactly what the recording holds
+            seen = recorded if recorded is not None else decode(raw, cls)
+            for observer in observers:
+                observer(suffix, seen)
 
     status, reason = "complete", ""
     try:
