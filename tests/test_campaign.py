@@ -119,7 +119,7 @@ def test_shared_runs_really_do_not_depend_on_the_error(tmp_path, kind):
     b = execute_run(c.scenario_text(err), err.key)
     assert a.ok and b.ok and a.run_id != b.run_id
     assert a.kpis == b.kpis and a.kpis["occ_samples_pooled"] > 0
-    assert a.cost["n_fallback_decisions"] == 0 and a.cost["n_error_reports"] == 0
+    assert a.cost["n_fallback_decisions"] == 0 and a.cost["n_error_reports"] == 0 and a.cost["n_controller_faults"] == 0
 
 
 def test_streaming_kpis_equal_replay_bit_for_bit(tmp_path):

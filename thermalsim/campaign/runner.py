@@ -38,7 +38,7 @@ FAILED_DIR = "failed"
 ID_COLUMNS = ["key", "date", "strategy", "controller", "spot", "error_pct", "pattern", "weather_uncertainty",
               "shared_from", "run_id"]
 COST_COLUMNS = ["cpu_sim_s", "cpu_kpi_s", "cpu_total_s", "wall_s", "disk_bytes", "n_error_reports",
-                "n_fallback_decisions"]
+                "n_fallback_decisions", "n_controller_faults"]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -120,7 +120,8 @@ def execute_run(text: str, key: str, keep_mcap: str = "all", plots: bool = False
             cpu2 = time.process_time()
             cost = {"cpu_sim_s": cpu1 - cpu0, "cpu_kpi_s": cpu2 - cpu1, "cpu_total_s": cpu2 - cpu0,
                     "wall_s": time.perf_counter() - wall0, "n_error_reports": float(stream.n_error_reports),
-                    "n_fallback_decisions": float(stream.n_fallback_decisions), "worker_pid": float(os.getpid())}
+                    "n_fallback_decisions": float(stream.n_fallback_decisions),
+                    "n_controller_faults": float(stream.n_controller_faults), "worker_pid": float(os.getpid())}
             return RunOutput(key, sc.run_id, True, files, doc["kpis"], cost)
         except Exception as exc:  # noqa: BLE001 - reported with its reason, the sweep goes on
             reason = f"{type(exc).__name__}: {exc}"
@@ -216,6 +217,8 @@ def dask_client(scheduler: str | None, workers: int) -> Any:
     LocalCluster of ``workers`` single-threaded worker processes that end with this process."""
     from distributed import Client, LocalCluster
 
+    for name in ("distributed", "distributed.scheduler", "distributed.core"):
+        logging.getLogger(name).setLevel(max(logging.getLogger().level, logging.WARNING))
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
     if address:
         log.info("using the Dask cluster at %s", address)
@@ -314,9 +317,10 @@ def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, prog
             outputs = _dask(todo, c, client, window=4 * max(n_workers, len(client.scheduler_info()["workers"]) or 1))
         for out in outputs:
             if out.ok:
-                if out.cost.get("n_fallback_decisions") or out.cost.get("n_error_reports"):
-                    log.warning("run %s: %d controller fallback decision(s), %d error report(s); see its recording",
-                                out.key, out.cost.get("n_fallback_decisions", 0), out.cost.get("n_error_reports", 0))
+                if out.cost.get("n_controller_faults") or out.cost.get("n_error_reports"):
+                    log.warning("run %s: the controller raised %d time(s) (schedule used instead), %d error "
+                                "report(s); see its recording", out.key, out.cost.get("n_controller_faults", 0),
+                                out.cost.get("n_error_reports", 0))
                 nbytes = _write_run_folder(out_dir / RUNS_DIR / out.key, out.files)
                 done[out.key] = json.loads(out.files["kpis.json"])
                 costs[out.key] = {**out.cost, "disk_bytes": float(nbytes)}

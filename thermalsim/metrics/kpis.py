@@ -8,7 +8,7 @@ References
 ----------
 [1] M. Jain, R. K. Kalaimani, S. Keshav, C. Rosenberg, "Using personal environmental comfort
     systems to mitigate the impact of occupancy prediction errors on HVAC performance",
-    Energy Informatics 1:60 (2018), §4.4, Eqs. 10-14 (equation numbers as in DESIGN.md; the
+    Energy Informatics 1:60 (2018), §4.4, Eqs. 10-14 (equation numbers as in the published article; the
     LaTeX labels are eq:energy, eq:pmv, eq:dc, eq:dcp, eq:robust). doi:10.1186/s42162-018-0065-5
 [2] BOPTEST core KPIs (tdis: degree-hours of discomfort, K h per zone).
 """
@@ -36,7 +36,7 @@ __all__ = [
     "iso_discomfort_kpis", "DEFAULT_ROOM_LIMITS_C",
 ]
 
-#: Tolerances [K] reported by default: every miss (0) and misses larger than 0.01 K (DESIGN.md §7.7).
+#: Tolerances [K] reported by default: every miss (0) and misses larger than 0.01 K (docs/kpis.md §3.3).
 DEFAULT_TOLERANCES_K: tuple[float, ...] = (0.0, 0.01)
 ROOM_ID_PATTERN = re.compile(r"^[A-Za-z0-9_-]+$")
 _RESERVED_ROOM_IDS = {"pooled", "iso"}
@@ -142,7 +142,7 @@ def discomfort_pct(pmv: ArrayLike, occupied: ArrayLike, pmv_low: ArrayLike, pmv_
     Only ACTUAL occupancy counts (numerator and denominator). With ``tolerance_k`` = 0 a sample
     counts when D != 0 (Eq. 13 as printed); with tolerance_k > 0 only when PMV is outside the
     bounds by more than the PMV equivalent of tolerance_k kelvin, P1 * tolerance_k
-    (DESIGN.md §7.7).
+    (docs/kpis.md §3.3).
 
     Parameters
     ----------

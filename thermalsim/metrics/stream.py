@@ -68,7 +68,8 @@ class StreamingKpis:
         self.last_ahu_tick = -1
         self.n_messages = 0
         self.n_error_reports = 0          # ErrorReport messages (a service rejected something)
-        self.n_fallback_decisions = 0     # controller decisions not taken by the controller itself
+        self.n_fallback_decisions = 0     # decisions not of the controller's current plan (status != ok)
+        self.n_controller_faults = 0      # ... because the controller raised (status fallback-schedule)
         self._room_index = {r: i for i, r in enumerate(info.room_ids)}
 
     # -- observer ------------------------------------------------------------------------------
@@ -79,6 +80,7 @@ class StreamingKpis:
             self.n_error_reports += 1
         elif name == "thermalsim.AhuCommand" and getattr(msg, "status", "ok") != "ok":
             self.n_fallback_decisions += 1
+            self.n_controller_faults += msg.status == "fallback-schedule"
         if k < 0 or k >= self.info.n_ticks or k < self._next:
             return
         self.n_messages += 1
