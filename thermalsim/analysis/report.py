@@ -14,9 +14,7 @@ from typing import Any, Mapping
 from thermalsim.analysis.plot import plot_run
 from thermalsim.analysis.timeseries import write_timeseries
 from thermalsim.metrics.iso import IsoAssumptions, iso_assumptions
-from thermalsim.metrics.kpis import (
-    DEFAULT_TOLERANCES_K, ComfortSeries, KpiAccumulator, comfort_series, room_limits_of, warmup_days_of,
-)
+from thermalsim.metrics.kpis import ComfortSeries, KpiAccumulator, comfort_series, room_limits_of, warmup_days_of
 from thermalsim.outputs import ensure_dir, write_text
 from thermalsim.recording.rundata import RunData
 
@@ -43,10 +41,10 @@ def kpis_document(acc: KpiAccumulator, run_id: str, complete: bool, *,
         "linear_bounds_pmv": {room: [float(lo), float(hi)] for room, lo, hi in
                               zip(acc.room_ids, acc.pmv_low, acc.pmv_high)},
     }
-    if acc.iso is not None and acc._iso_bounds is not None:
+    if acc.iso is not None and acc.iso_bounds is not None:
         assumptions["iso_pmv"] = acc.iso.describe()
         assumptions["iso_bounds_pmv"] = {room: [float(lo), float(hi)] for room, lo, hi in
-                                         zip(acc.room_ids, *acc._iso_bounds)}
+                                         zip(acc.room_ids, *acc.iso_bounds)}
     return {
         "version": KPIS_JSON_VERSION,
         "run_id": run_id,

@@ -23,7 +23,7 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Iterable, Iterator
 
 import pandas as pd
 from tqdm import tqdm
@@ -204,9 +204,6 @@ def folder_bytes(p: Path) -> int:
 # ---------------------------------------------------------------------------------------------
 # executors
 
-Submit = Callable[[RunSpec], tuple[str, str, str, bool]]
-
-
 def _serial(tasks: list[tuple[RunSpec, str]], c: Campaign) -> Iterator[RunOutput]:
     for spec, text in tasks:
         yield execute_run(text, spec.key, c.keep_mcap, c.plots)
@@ -278,9 +275,9 @@ def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, prog
     """
     out_dir = ensure_dir(out_dir)
     rows_plan = list(c.runs[:limit] if limit else c.runs)
-    needed_keys = {r.source or r.key for r in rows_plan}
     by_key = {r.key: r for r in c.runs}
-    sim_specs = [by_key[k] for k in dict.fromkeys(r.source or r.key for r in rows_plan) if k in needed_keys]
+    # the simulated runs these rows need (a shared row needs its source), in plan order
+    sim_specs = [by_key[k] for k in dict.fromkeys(r.source or r.key for r in rows_plan)]
     clean_partial(out_dir)
     write_text(out_dir / "campaign.json", json.dumps(c.manifest(), indent=2, default=str) + "\n")
 
@@ -306,6 +303,7 @@ def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, prog
     failures: dict[str, str] = {}
     costs: dict[str, dict[str, float]] = _read_costs(out_dir)
     bar = tqdm(total=len(todo), desc=c.name, unit="run", disable=not progress, smoothing=0.1)
+    heartbeat = _Heartbeat(c.name, len(todo))
     client = None
     try:
         if not todo:
@@ -332,6 +330,8 @@ def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, prog
                 log.error("run %s failed: %s", out.key, out.reason)
             bar.update(1)
             bar.set_postfix(failed=len(failures), refresh=False)
+            if not progress:
+                heartbeat.tick(len(failures))
     finally:
         bar.close()
         if client is not None:
@@ -350,6 +350,27 @@ def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, prog
     with atomic_path(out_dir / "results.csv") as tmp:
         table.to_csv(tmp, index=False)
     return SweepResult(table, n_before, len(todo), failures, redone)
+
+
+class _Heartbeat:
+    """Progress for a sweep without a progress bar (in the background): a log line per minute
+    with the runs done and an ETA. Wall-clock time is used for these log lines only."""
+
+    def __init__(self, name: str, total: int, every_s: float = 60.0):
+        self.name, self.total, self.every_s = name, total, every_s
+        self.t0 = self.last = time.monotonic()
+        self.done = 0
+
+    def tick(self, n_failed: int) -> None:
+        self.done += 1
+        now = time.monotonic()
+        if now - self.last < self.every_s and self.done < self.total:
+            return
+        self.last = now
+        rate = self.done / max(now - self.t0, 1e-9)
+        eta_h = (self.total - self.done) / rate / 3600.0 if rate > 0 else float("nan")
+        log.warning("%s: %d of %d runs done (%d failed), %.2f runs/min, ETA %.1f h", self.name, self.done,
+                    self.total, n_failed, 60.0 * rate, eta_h)
 
 
 def _read_costs(out_dir: Path) -> dict[str, dict[str, float]]:

@@ -433,6 +433,11 @@ class KpiAccumulator:
     def ticks_per_day(self) -> int:
         return 86400 // self.tick_s
 
+    @property
+    def iso_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """ISO PMV of the band edges per room [-] (None without ISO KPIs)."""
+        return self._iso_bounds
+
     # -- input -----------------------------------------------------------------------------
     def update(self, part: RunData, comfort: ComfortSeries | None = None) -> "KpiAccumulator":
         """Add the ticks of ``part`` (the next consecutive slice of the run). ``comfort`` is the
@@ -647,7 +652,8 @@ def iso_discomfort_kpis(run: RunData, iso: IsoPmvResult, *,
     """The ISO-based KPIs of a run (docs/kpis.md §3.5) from its ISO PMV, and their notes."""
     acc = KpiAccumulator.for_run(run, warmup_days=warmup_days, iso=iso.assumptions)
     acc.update(run, ComfortSeries(pmv_series(run.t_oc_c, run.fan_speed_m_s), iso))
-    keys = {k for s in RUN_KPIS if s.needs_iso for k, _ in expand_keys(s, run.room_ids, acc._suffixes)}
+    suffixes = [tolerance_suffix(t) for t in acc.tolerances_k]
+    keys = {k for s in RUN_KPIS if s.needs_iso for k, _ in expand_keys(s, run.room_ids, suffixes)}
     res = acc.result()
     notes = acc.notes()
     return {k: v for k, v in res.items() if k in keys}, {k: v for k, v in notes.items() if k in keys}
