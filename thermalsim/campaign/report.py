@@ -126,6 +126,13 @@ def write_report(campaign_dirs: list[Path], out_dir: Path, *, n_boot: int = 2000
         seasons.setdefault(manifest["season"], []).append(table.assign(campaign=manifest.get("name", Path(d).name)))
         manifests.append((Path(d), manifest))
     tables = {s: pd.concat(ts, ignore_index=True) for s, ts in seasons.items()}
+    for season, t in tables.items():
+        dup = t[t.duplicated(["date", "strategy", "error_pct", "pattern", "weather_uncertainty"]
+                             if "weather_uncertainty" in t else ["date", "strategy", "error_pct", "pattern"],
+                             keep=False)]
+        if not dup.empty:
+            raise ValueError(f"{season}: campaigns {sorted(set(dup['campaign']))} both hold run {dup['key'].iloc[0]!r}; "
+                             "report them separately (one campaign per season and date)")
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>ThermalSim reproduction report</title>"
              f"<style>{_CSS}</style></head><body>",
              "<h1>ThermalSim: the paper's campaign, measured</h1>",
@@ -179,9 +186,15 @@ def write_report(campaign_dirs: list[Path], out_dir: Path, *, n_boot: int = 2000
                   "(a strategy that reads no occupancy forecast cannot depend on the error level or pattern: one "
                   "run per date, shared by its rows).</p>"]
         if flagged:
-            parts.append("<p><b>Marked as violating the room limits</b> (18..28 °C, any region, always) at perfect "
-                         f"prediction: {', '.join(html.escape(s) for s in flagged)}. The MPC must respect those "
-                         "limits; the fair energy baseline is <code>schedule-setback</code>.</p>")
+            note = ("<p><b>Marked as violating the room limits</b> (18..28 °C, any region, always; "
+                    "<code>lim_viol_kh</code> &gt; 0.05 K·h per room) at perfect prediction: "
+                    f"{', '.join(html.escape(s) for s in flagged)}. The MPC must respect those limits, so a strategy "
+                    "that leaves them is not an energy baseline for it.")
+            if "schedule-setback" in flagged:
+                note += (" The set-back baseline itself leaves them: it holds the limits only outside 09-18 h; by day "
+                         "it runs the paper's fixed supply temperature and flows. Its energy is therefore a lower "
+                         "bound for a limit-respecting schedule.")
+            parts.append(note + "</p>")
         parts += [f"<img src='{f.name}' alt='{html.escape(f.stem)}'>" for f in figs]
         parts += [f"<h3>Perfect prediction</h3><p><a href='{season}_perfect_prediction.csv'>CSV</a></p>",
                   _table_html(perfect),
@@ -189,8 +202,10 @@ def write_report(campaign_dirs: list[Path], out_dir: Path, *, n_boot: int = 2000
                   f"<a href='{season}_robustness_per_day.csv'>CSV</a>. <code>shared</code> = every row of that "
                   "strategy and level is the shared reference run (trivially 100 %).</p>",
                   _table_html(rob),
-                  f"<h3>Cost</h3><p>CPU per simulated run (process time of the worker: simulation, streaming KPIs "
-                  f"and writing), measured on the machine that ran it. <a href='{season}_costs.csv'>CSV</a></p>",
+                  f"<h3>Cost</h3><p>CPU per simulated run: process time of the worker, measured on the machine that "
+                  "ran it. <code>cpu_sim</code> includes the streaming KPIs (they run during the simulation); "
+                  "<code>cpu_kpi</code> is what follows it (final reduction, kpis.json, plots if asked). "
+                  f"<a href='{season}_costs.csv'>CSV</a></p>",
                   _table_html(costs)]
     parts.append("</body></html>")
     index = out / "index.html"
