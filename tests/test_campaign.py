@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import math
 from importlib import resources
 from pathlib import Path
@@ -295,3 +296,15 @@ def test_report_tables_match_the_stored_runs(tmp_path):
     links = re.findall(r"(?:src|href)='([^']+)'", page)
     assert links and all(not re.match(r"[a-z]+://", link) and (report / link).exists() for link in links)
     assert all((report / f).exists() for f in ("winter_energy_discomfort.png", "claims.csv"))
+
+
+def test_one_sweep_at_a_time_per_folder(tmp_path):
+    from thermalsim.campaign.runner import SweepLockedError, sweep_lock
+
+    c = load_campaign(make_campaign(tmp_path, 'dates = [2016-01-12]\nstrategies = ["schedule"]\nerror_pct = [0]\n'))
+    out = tmp_path / "out"
+    out.mkdir()
+    with sweep_lock(out):
+        with pytest.raises(SweepLockedError, match=f"{out}: another sweep \\(pid {os.getpid()}\\)"):
+            run_campaign(c, out, progress=False)
+    assert run_campaign(c, out, progress=False).n_simulated == 1      # released: the next sweep runs

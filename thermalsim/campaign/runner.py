@@ -15,6 +15,7 @@ in the log and redone. Failures are recorded with their reason in ``failures.jso
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -267,13 +268,49 @@ class SweepResult:
     redone: list[str]
 
 
+class SweepLockedError(ValueError):
+    """Another sweep is writing into the same campaign folder."""
+
+
+@contextlib.contextmanager
+def sweep_lock(out_dir: Path) -> Iterator[None]:
+    """Hold ``<out>/.sweep.lock`` (an exclusive advisory lock the OS releases when the process
+    ends, even by kill -9) for as long as a sweep writes into the folder."""
+    import fcntl
+
+    path = out_dir / ".sweep.lock"
+    fh = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.seek(0)
+            holder = fh.read().strip() or "?"
+            raise SweepLockedError(f"{out_dir}: another sweep (pid {holder}) is writing into this folder; "
+                                   "wait for it or use another --out") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        yield
+    finally:
+        fh.close()
+
+
 def run_campaign(c: Campaign, out_dir: Path, *, workers: int | None = None, progress: bool = True,
                  limit: int | None = None, scheduler: str | None = None) -> SweepResult:
     """Run every missing simulated run of ``c`` into ``out_dir`` and collect results.csv.
 
     ``limit`` restricts the sweep to the first N rows of the plan (and the runs they need).
+    One sweep at a time per folder (:func:`sweep_lock`).
     """
     out_dir = ensure_dir(out_dir)
+    with sweep_lock(out_dir):
+        return _run_campaign(c, out_dir, workers=workers, progress=progress, limit=limit, scheduler=scheduler)
+
+
+def _run_campaign(c: Campaign, out_dir: Path, *, workers: int | None, progress: bool, limit: int | None,
+                  scheduler: str | None) -> SweepResult:
     rows_plan = list(c.runs[:limit] if limit else c.runs)
     by_key = {r.key: r for r in c.runs}
     # the simulated runs these rows need (a shared row needs its source), in plan order
