@@ -7,7 +7,8 @@ Each simulated run executes :func:`execute_run` - in this process (one worker), 
 computes its KPIs from the messages (no read-back of the recording); its outputs come back to
 the client as bytes, so workers need only the installed package and no shared filesystem.
 
-The client alone decides what is done: ``runs/<key>/`` exists only once complete (written as
+One sweep at a time writes into a folder (`.sweep.lock`, released by the OS when the sweep
+ends, even by `kill -9`). The client alone decides what is done: ``runs/<key>/`` exists only once complete (written as
 ``runs/.<key>.tmp-<pid>/`` and renamed), and it counts as done only if its ``kpis.json``
 parses, is complete and belongs to this plan (its run id is the hash of the run's scenario).
 Anything else - a left-over temporary folder, a truncated or foreign ``kpis.json`` - is named
