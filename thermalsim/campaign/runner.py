@@ -222,8 +222,12 @@ def dask_client(scheduler: str | None, workers: int) -> Any:
     if address:
         log.info("using the Dask cluster at %s", address)
         return Client(address, timeout="30s")
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                           preload=["thermalsim.campaign.lifeline"], silence_logs=logging.WARNING)
+    import warnings
+    with warnings.catch_warnings():
+        # the scheduler's health endpoint takes another port when 8787 is busy; nothing to act on
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               preload=["thermalsim.campaign.lifeline"], silence_logs=logging.WARNING)
     log.info("started a LocalCluster of %d worker processes", workers)
     return Client(cluster)
 
