@@ -308,3 +308,38 @@ def test_one_sweep_at_a_time_per_folder(tmp_path):
         with pytest.raises(SweepLockedError, match=f"{out}: another sweep \\(pid {os.getpid()}\\)"):
             run_campaign(c, out, progress=False)
     assert run_campaign(c, out, progress=False).n_simulated == 1      # released: the next sweep runs
+
+
+def test_solver_round_off_in_a_plan_does_not_abort_the_run(monkeypatch):
+    """An MPC plan with a heater duty of -1.7e-13 (HiGHS round-off, seen in a campaign) used to
+    make the AhuCommand invalid and abort the run; the command is clipped to its range."""
+    from thermalsim.control import registry
+    from thermalsim.control.base import Decision
+    from thermalsim.protocols import encode
+    from thermalsim.runtime.plan import make_core
+    from thermalsim.scenario import load_scenario
+    from thermalsim.services.controller.core import ControllerCore
+
+    class RoundOff:
+        name = "round-off"
+
+        def __init__(self, ctx):
+            self.n = len(ctx.building.room_ids)
+
+        def decide(self, obs):
+            duty = np.full(self.n, 0.5)
+            duty[-1] = -1.7107974844873544e-13
+            return Decision(20.0, 0.8, np.full(self.n, 0.1), planned_heater_duty=duty,
+                            planned_fan_effect_pmv=np.full(self.n, 1.0 + 1e-12))
+
+    monkeypatch.setitem(registry.SPECS, "round-off", registry.ControllerSpec(
+        "round-off", "test only", RoundOff, registry.OBSERVATION_FIELDS))
+    sc = dataclasses.replace(load_scenario("winter-day"), controller="round-off")
+    core = ControllerCore(sc, "r1")
+    for name in ("weather", "occupancy", "plant"):
+        for suffix, msg in make_core(name, sc, "r1").release(0):
+            if suffix in core.subscriptions:
+                core.accept(suffix, msg)
+    cmd = dict(core.step(0))["control/ahu"]
+    assert cmd.planned_heater_duty[-1] == 0.0 and cmd.planned_fan_effect_pmv[0] == 1.0
+    assert encode(cmd)                                                 # valid on the wire

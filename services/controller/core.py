@@ -118,8 +118,9 @@ class ControllerCore(ServiceCore):
                 room_flow_m3_s=tuple(float(v) for v in decision.room_flow_m3_s),
                 valid_ticks=self.sc.decision_period_ticks, status=decision.status,
                 comfort_slack_k=float(max(decision.comfort_slack_k, 0.0)),
-                planned_heater_duty=tuple(float(x) for x in decision.planned_heater_duty),
-                planned_fan_effect_pmv=tuple(float(x) for x in decision.planned_fan_effect_pmv),
+                # a solver's round-off (e.g. -1.7e-13) must not make the command invalid
+                planned_heater_duty=tuple(min(max(float(x), 0.0), 1.0) for x in decision.planned_heater_duty),
+                planned_fan_effect_pmv=tuple(min(max(float(x), 0.0), 1.0) for x in decision.planned_fan_effect_pmv),
                 note=note[:1000],
             )))
             self.recent = occ_now.copy()      # recent = measured occupancy since this decision
