@@ -343,3 +343,21 @@ def test_solver_round_off_in_a_plan_does_not_abort_the_run(monkeypatch):
     cmd = dict(core.step(0))["control/ahu"]
     assert cmd.planned_heater_duty[-1] == 0.0 and cmd.planned_fan_effect_pmv[0] == 1.0
     assert encode(cmd)                                                 # valid on the wire
+
+
+def test_committed_quick_results_match_their_report():
+    """docs/results/quick: the committed report's tables are what the committed results give
+    (the stored runs' KPIs, collected into results.csv by the sweep)."""
+    from thermalsim.campaign.analysis import perfect_prediction_table, robustness_table
+    from thermalsim.campaign.report import load_campaign_results
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "results" / "quick"
+    for season in ("winter", "summer"):
+        table, manifest = load_campaign_results(root / season)
+        assert manifest["season"] == season and len(table) == manifest["n_runs"]
+        for name, fresh in (("perfect_prediction", perfect_prediction_table(table)),
+                            ("robustness", robustness_table(table))):
+            stored = pd.read_csv(root / "report" / f"{season}_{name}.csv")
+            pd.testing.assert_frame_equal(fresh.reset_index(drop=True), stored, check_dtype=False, rtol=1e-12)
+    claims = pd.read_csv(root / "report" / "claims.csv")
+    assert set(claims["verdict"]) <= {"agrees", "partly", "differs", "not tested"} and len(claims) == 10
