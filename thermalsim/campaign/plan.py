@@ -228,9 +228,11 @@ def load_campaign(path: str | Path) -> Campaign:
         raise ConfigError(sp, "campaign", "a [campaign] table is required")
     allowed = {"name", "base", "dates", "first_date", "n_days", "weekdays_only", "strategies", "error_pct", "patterns",
                "workers", "output_dir", "weather_uncertainty", "day_start", "seed_per_date", "keep_mcap", "plots"}
+    for k in ("spot_with", "controllers"):       # the format before named strategies
+        if k in t:
+            raise ConfigError(sp, f"campaign.{k}", "replaced by 'strategies' (names of [strategy.<name>] tables or "
+                              f"built-in strategies {sorted(BUILTIN_STRATEGIES)}; see docs/campaigns.md)")
     for k in t:
-        if k in ("controllers", "spot_with"):
-            raise ConfigError(sp, f"campaign.{k}", "replaced by 'strategies' (names; see docs/campaigns.md)")
         if k not in allowed:
             raise ConfigError(sp, f"campaign.{k}", f"unknown key; allowed: {sorted(allowed)}")
     name = t.get("name")

@@ -308,6 +308,20 @@ def slice_run(run: RunData, start: int, stop: int) -> RunData:
     return replace(run, **changes)
 
 
+#: status of a command whose solve a controller's wall-clock safety net stopped (protocols: AhuCommand.status)
+WALLCLOCK_GUARD_STATUS = "wallclock-guard"
+
+
+def wallclock_guard_commands(controller_status: Sequence[tuple[int, str, float]], first_tick: int,
+                             last_tick: int) -> int:
+    """Commands of ticks [first_tick, last_tick] whose values a wall-clock safety net decided.
+
+    Such a command depends on the machine and its load, so a run with any is flagged
+    (``ctrl_wallclock_guard_n`` > 0, docs/kpis.md §5): its recording is not reproducible."""
+    return sum(1 for tick, status, _ in controller_status
+               if status == WALLCLOCK_GUARD_STATUS and first_tick <= tick <= last_tick)
+
+
 @dataclass(frozen=True)
 class ComfortSeries:
     """The comfort of every (tick, room) sample, computed once per run and shared by the KPIs,
@@ -417,6 +431,8 @@ class KpiAccumulator:
         self._buf_n = 0
         self._next_s: int | None = None
         self._n_seen = 0
+        self._guard_commands = 0
+        self._guard_commands = 0
 
     @classmethod
     def for_run(cls, run: RunData, *, tolerances_k: Iterable[float] = DEFAULT_TOLERANCES_K,
@@ -466,6 +482,9 @@ class KpiAccumulator:
         d, occ = _checked_discomfort(comfort.pmv, part.occupied, self.pmv_low, self.pmv_high)
         self._next_s = int(ts[-1]) + self.tick_s
         self._n_seen += n
+        # counted over the whole run, warm-up included: it flags the run, not a day
+        self._guard_commands += wallclock_guard_commands(part.controller_status, int(ts[0]) // self.tick_s,
+                                                         int(ts[-1]) // self.tick_s)
         keep = ts >= self.warmup_days * 86400
         if not keep.any():
             return self
@@ -580,6 +599,7 @@ class KpiAccumulator:
         tot = WindowStats(len(self.room_ids), len(self.tolerances_k))
         for di in sorted(days):
             tot.add(days[di])
+        tot.guard_commands = self._guard_commands
         values = self._values(tot, self._specs())
         if len(days) > 1:
             daily = [s for s in self._specs() if s.per_day]

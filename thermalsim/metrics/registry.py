@@ -58,6 +58,7 @@ class WindowStats:
     iso_catb: np.ndarray = field(init=False)      # (n_rooms,) ... of them with |PMV| > 0.5
     iso_nan: np.ndarray = field(init=False)       # (n_rooms,) occupied samples without an ISO PMV
     iso_reason: np.ndarray = field(init=False)    # (len(ISO_REASONS),) occupied samples per failed limit
+    guard_commands: int = 0                       # commands a wall-clock safety net decided (whole run)
 
     def __post_init__(self) -> None:
         nr = self.n_rooms
@@ -90,6 +91,7 @@ class WindowStats:
         self.iso_catb += other.iso_catb
         self.iso_nan += other.iso_nan
         self.iso_reason += other.iso_reason
+        self.guard_commands += other.guard_commands
 
 
 @dataclass(frozen=True)
@@ -162,6 +164,9 @@ RUN_KPIS: tuple[KpiSpec, ...] = (
             lambda s, c: float((s.lim_k_ticks * c.tick_h).mean()) if s.n_rooms else float("nan")),
     KpiSpec("lim_viol_max_k", "K", "largest excursion outside the room limits", "room limits of the building",
             lambda s, c: float(s.lim_max_k)),
+    KpiSpec("ctrl_wallclock_guard_n", "commands", "controller commands whose values a wall-clock safety net "
+            "decided (warm-up included); a run with any is not reproducible", "- (status 'wallclock-guard')",
+            lambda s, c: float(s.guard_commands)),
     KpiSpec("disc_pct_iso_pooled", "%", "Eq. 13 with ISO 7730 PMV and the band's ISO bounds, pooled",
             "Eq. 13 [1], ISO 7730 PMV", lambda s, c: _pct(s.iso_miss.sum(), s.iso_valid.sum()), nan_note=_iso_note,
             needs_iso=True),

@@ -3,7 +3,8 @@
 :class:`StreamingKpis` is an observer ``(topic_suffix, decoded_msg) -> None`` (the hook of
 ``thermalsim.runtime.inprocess.run_inprocess``). It keeps the current ticks' values (room
 states, actual occupancy, SPOT commands, AHU state - the same fields
-``thermalsim.recording.reader.load_run`` takes from a recording), hands every complete run of
+``thermalsim.recording.reader.load_run`` takes from a recording, and the controller's command
+statuses), hands every complete run of
 ticks to a :class:`~thermalsim.metrics.kpis.KpiAccumulator` as a RunData slice and forgets
 them. Because the accumulator's sums do not depend on how a run is sliced, the result equals,
 bit for bit, the KPIs ``thermalsim replay`` computes from the recording of the same run
@@ -45,6 +46,7 @@ class _Tick:
     t_un: Any = None
     occupied: Any = None
     ahu: Any = None
+    command: tuple[int, str, float] | None = None     # (tick, status, comfort slack) of an AhuCommand
     spot: dict[str, Any] = field(default_factory=dict)
 
 
@@ -91,6 +93,9 @@ class StreamingKpis:
             self._ticks.setdefault(k, _Tick()).occupied = msg.occupied
         elif name == "thermalsim.SpotCommand":
             self._ticks.setdefault(k, _Tick()).spot[msg.room_id] = msg
+        elif name == "thermalsim.AhuCommand":
+            self._ticks.setdefault(k, _Tick()).command = (k, msg.status, msg.comfort_slack_k)
+            return
         elif name == "thermalsim.AhuState":
             self._ticks.setdefault(k, _Tick()).ahu = msg
             self.last_ahu_tick = max(self.last_ahu_tick, k)
@@ -130,8 +135,11 @@ class StreamingKpis:
         fan, heat = np.zeros((n, nr)), np.zeros((n, nr))
         per_tick = np.full((n, 8), np.nan)
         flows = np.full((n, nr), np.nan)
+        status: list[tuple[int, str, float]] = []
         for i, k in enumerate(ticks):
             t = self._ticks.get(k, _Tick())
+            if t.command is not None:
+                status.append(t.command)
             if t.t_oc is not None:
                 t_oc[i], t_un[i] = t.t_oc, t.t_un
             if t.occupied is not None:
@@ -153,7 +161,7 @@ class StreamingKpis:
             t_oc_c=t_oc, t_un_c=t_un, occupied=occ, fan_speed_m_s=fan, heater_duty=heat,
             t_out_c=per_tick[:, 0], power_kw=per_tick[:, 1], heating_kw=per_tick[:, 2], cooling_kw=per_tick[:, 3],
             fan_kw=per_tick[:, 4], spot_heater_kw=per_tick[:, 5], supply_temp_c=per_tick[:, 6],
-            recirc_fraction=per_tick[:, 7], room_flow_m3_s=flows,
+            recirc_fraction=per_tick[:, 7], room_flow_m3_s=flows, controller_status=status,
         )
 
     # -- end -------------------------------------------------------------------------------------
