@@ -15,47 +15,38 @@ from thermalsim.campaign.plan import Campaign, RunSpec
 
 def coverage_problems(c: Campaign, specs: list[RunSpec], progress: Any = None) -> list[str]:
     """Human-readable problems (empty if every run is covered)."""
-    from thermalsim.occupancy.injector import build_assignment, eligible_actuals
+    import json
+    import tomllib
+
+    from thermalsim.cache import cache_dir
+    from thermalsim.occupancy.setup import scenario_assignment, scenario_pool
     from thermalsim.runtime.plan import make_core
     from thermalsim.scenario import scenario_from_text
-    from thermalsim.services.occupancy.core import PAPER_ERROR_LEVELS_PCT, scenario_pool
 
     problems: list[str] = []
     seen_dates: set[Any] = set()
-    pools: dict[tuple[str, int], Any] = {}
-    eligible: dict[tuple[str, int, float], Any] = {}
+    pools: dict[str, Any] = {}
     seen_occ: set[tuple[Any, ...]] = set()
     for spec in specs:
-        sc = scenario_from_text(c.scenario_text(spec), "<campaign>")
+        text = c.scenario_text(spec)
+        sc = scenario_from_text(text, "<campaign>")
         if spec.date not in seen_dates:
             seen_dates.add(spec.date)
             try:
                 make_core("weather", sc, sc.run_id)
             except (ValueError, LookupError, OSError) as exc:
                 problems.append(f"{spec.date} (weather {sc.weather_source}): {exc}")
-        occ_key = (sc.occupancy_source, sc.seed, sc.occupancy_error_pct, sc.occupancy_pattern, sc.days + sc.warmup_days,
-                   sc.occupancy_tolerance_pct, sc.occupancy_actuals)
-        if occ_key in seen_occ:
+        occ_key = (sc.seed, sc.occupancy_error_pct, sc.occupancy_pattern, sc.days + sc.warmup_days)
+        occ_table = {k: v for k, v in tomllib.loads(text).get("occupancy", {}).items() if k not in ("error_pct",
+                                                                                                  "pattern")}
+        pool_key = json.dumps(occ_table, sort_keys=True, default=str)
+        if (pool_key, *occ_key) in seen_occ:
             continue
-        seen_occ.add(occ_key)
+        seen_occ.add((pool_key, *occ_key))
         try:
-            pk = (sc.occupancy_source, sc.occupancy_pool_generated)
-            if pk not in pools:
-                pools[pk] = scenario_pool(sc)
-            pool = pools[pk]
-            actual = None
-            if sc.occupancy_actuals == "eligible":
-                ek = (*pk, sc.occupancy_tolerance_pct)
-                if ek not in eligible:
-                    eligible[ek] = eligible_actuals(pool, error_levels_pct=PAPER_ERROR_LEVELS_PCT, n_patterns=15,
-                                                    tolerance_pct=sc.occupancy_tolerance_pct)
-                actual = eligible[ek]
-                if len(actual) == 0:
-                    raise LookupError("no real string has 15 candidates at every level within "
-                                      f"±{sc.occupancy_tolerance_pct} pp")
-            build_assignment(pool, list(sc.rooms), sc.days + sc.warmup_days, sc.occupancy_error_pct,
-                             sc.occupancy_pattern, sc.seed, tolerance_pct=sc.occupancy_tolerance_pct,
-                             actual_indices=actual)
+            if pool_key not in pools:
+                pools[pool_key] = scenario_pool(sc, cache_dir=cache_dir())   # the occupancy service's own pool
+            scenario_assignment(sc, pools[pool_key])                        # ... and its own draw
         except (ValueError, LookupError, OSError) as exc:
             problems.append(f"{spec.key} (occupancy {sc.occupancy_source}, {sc.occupancy_error_pct:g} %, "
                             f"pattern {sc.occupancy_pattern}): {exc}")
