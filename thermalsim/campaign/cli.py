@@ -27,7 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="list the plan and check weather and occupancy coverage of every run, then exit")
     p.add_argument("--no-report", action="store_true", help="do not write the HTML report")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (a log line per minute instead)")
     p.set_defaults(func=run)
 
     r = sub.add_parser("report", help="write the reproduction report (HTML, PNG, CSV) of campaign folder(s)",
