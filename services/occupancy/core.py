@@ -12,26 +12,40 @@ is unoccupied only if all its 30-s samples are. Every pick is logged with its ac
 from __future__ import annotations
 
 import logging
+from typing import Any
 
-from thermalsim.cache import cache_dir
-from thermalsim.occupancy.injector import OccupancyInjector
-from thermalsim.occupancy.setup import scenario_assignment, scenario_pool
 from thermalsim.protocols import OccupancyActual, OccupancyDayPlan, OccupancyForecast
-from thermalsim.runtime.core import Outbound, ServiceCore
-from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
+from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore
+from thermalsim.runtime.declare import EVERY_TICK, Every, Output, ServiceSpec, service_spec
+from thermalsim.scenario import TICK_S, TICKS_PER_DAY
 
 log = logging.getLogger(__name__)
 
 
 class OccupancyCore(ServiceCore):
-    name = "occupancy"
-    role = "occupancy"
-    subscriptions = ()
+    """A source: no inputs; the coordinator's grant alone paces it."""
 
-    def __init__(self, scenario: Scenario, run_id: str):
-        super().__init__()
+    @classmethod
+    def declare(cls, ctx: ServiceContext) -> ServiceSpec:
+        sc = ctx.scenario
+        return service_spec(ctx.name, "occupancy", description="actual and predicted occupancy per room", outputs=(
+            Output("occupancy/actual", OccupancyActual, EVERY_TICK, phase="release",
+                   description="actual occupancy over [t_k, t_k + 30 s)"),
+            Output("occupancy/forecast", OccupancyForecast, Every(sc.decision_period_ticks), phase="release",
+                   description="predicted occupancy per 10-min interval (with the injected error)"),
+            Output("occupancy/day-plan", OccupancyDayPlan, Every(TICKS_PER_DAY), phase="release",
+                   description="the day's predicted 30-s strings and their sources"),
+        ))
+
+    def __init__(self, ctx: ServiceContext, spec: ServiceSpec):
+        # the occupancy package is imported when a core is built, not to declare one
+        from thermalsim.cache import cache_dir
+        from thermalsim.occupancy.injector import OccupancyInjector
+        from thermalsim.occupancy.setup import scenario_assignment, scenario_pool
+
+        super().__init__(ctx, spec)
+        scenario = ctx.scenario
         self.sc = scenario
-        self.run_id = run_id
         self.rooms = scenario.rooms
         # pool, actual strings and predictions: thermalsim/occupancy/setup.py (docs/occupancy.md §6)
         pool = scenario_pool(scenario, cache_dir=cache_dir())
@@ -43,7 +57,7 @@ class OccupancyCore(ServiceCore):
         self.horizon = scenario.horizon_steps
         self.period = scenario.decision_period_ticks
 
-    def day_plan(self, day: int, hdr: dict) -> OccupancyDayPlan:
+    def day_plan(self, day: int, hdr: dict[str, Any]) -> OccupancyDayPlan:
         picks = {p.room: p for p in self.assignment.picks if p.day == day}
         sl = slice(day * TICKS_PER_DAY, (day + 1) * TICKS_PER_DAY)
         return OccupancyDayPlan(
@@ -56,7 +70,7 @@ class OccupancyCore(ServiceCore):
         )
 
     def release(self, tick: int) -> list[Outbound]:
-        hdr = dict(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name)
+        hdr = self.header(tick)
         actual = self.injector.actual_at(tick)
         out: list[Outbound] = [("occupancy/actual", OccupancyActual(
             **hdr, room_ids=self.rooms, occupied=tuple(int(actual[r]) for r in self.rooms)))]

@@ -1,7 +1,7 @@
-"""The bus: a thin wrapper over a Zenoh session delivering everything into one queue.
-
-Services run a single-threaded loop over ``ZenohBus.recv``; Zenoh callbacks only enqueue.
-Facts designed around (DESIGN.md §1, measured with zenoh 1.10): publish with
+"""The bus: a thin wrapper over a Zenoh session delivering everything into one queue, or -
+once a handler is set (``deliver_to``) - straight to that handler from Zenoh's callback
+thread (no hand-off to another thread: the fast path for services whose steps are short).
+Facts designed around (measured with zenoh 1.10, docs/architecture.md): publish with
 CongestionControl.BLOCK (the default DROP can lose messages under load); the coordinator
 runs a router-mode session on a loopback port and every service is a client of it, with
 multicast scouting off (peers on a hub do not hear each other without gossip); a session is
@@ -17,7 +17,7 @@ import queue
 import socket
 import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 log = logging.getLogger(__name__)
 
@@ -46,11 +46,17 @@ def zenoh_config(mode: str, endpoint: str) -> Any:
     if mode == "router":
         conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
         conf.insert_json5("connect/endpoints", "[]")
+        conf.insert_json5("scouting/gossip/enabled", "true")     # tells peers of each other (clients ignore it)
+    elif mode == "peer":
+        # a peer links to the router and, told of the other peers by gossip, to each of them:
+        # publications then take one TCP hop instead of two through the router
+        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+        conf.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
+        conf.insert_json5("scouting/gossip/enabled", "true")
     else:
         conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
         conf.insert_json5("listen/endpoints", "[]")
-    # keep timeouts short so a dead router is noticed quickly
-    conf.insert_json5("scouting/gossip/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "false")
     return conf
 
 
@@ -61,18 +67,31 @@ class ZenohBus:
         import zenoh
 
         self._zenoh = zenoh
-        self._queue: "queue.Queue[BusEvent]" = queue.Queue()
+        self._queue: "queue.SimpleQueue[BusEvent]" = queue.SimpleQueue()   # C-level: cheap hand-off
         self._session = zenoh.open(zenoh_config(mode, endpoint))
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
         self._tokens: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
+        self._handler: Callable[[BusEvent], None] | None = None
 
     # -- receiving ---------------------------------------------------------------------------
+    def deliver_to(self, handler: Callable[[BusEvent], None] | None) -> None:
+        """From now on, call ``handler(event)`` in Zenoh's callback thread instead of queueing
+        (the handler serialises itself). Events queued before stay in the queue: drain them."""
+        self._handler = handler
+
+    def _deliver(self, ev: BusEvent) -> None:
+        handler = self._handler
+        if handler is None:
+            self._queue.put(ev)
+        else:
+            handler(ev)
+
     def subscribe(self, key_expr: str) -> None:
         def on_sample(sample: Any) -> None:
-            self._queue.put(BusEvent("msg", str(sample.key_expr), sample.payload.to_bytes()))
+            self._deliver(BusEvent("msg", str(sample.key_expr), sample.payload.to_bytes()))
 
         self._subs.append(self._session.declare_subscriber(key_expr, on_sample))
 
@@ -82,7 +101,7 @@ class ZenohBus:
 
         def on_token(sample: Any) -> None:
             kind = "alive" if sample.kind == z.SampleKind.PUT else "dead"
-            self._queue.put(BusEvent(kind, str(sample.key_expr)))
+            self._deliver(BusEvent(kind, str(sample.key_expr)))
 
         self._subs.append(self._session.liveliness().declare_subscriber(key_expr, on_token, history=True))
 
@@ -96,7 +115,8 @@ class ZenohBus:
     def declare_alive(self, key: str) -> None:
         self._tokens.append(self._session.liveliness().declare_token(key))
 
-    def publish(self, key: str, payload: bytes) -> None:
+    def declare_publisher(self, key: str) -> Any:
+        """Declare (once) a reliable, blocking publisher on ``key``."""
         z = self._zenoh
         with self._lock:
             pub = self._pubs.get(key)
@@ -105,6 +125,12 @@ class ZenohBus:
                     key, congestion_control=z.CongestionControl.BLOCK, reliability=z.Reliability.RELIABLE
                 )
                 self._pubs[key] = pub
+        return pub
+
+    def publish(self, key: str, payload: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self.declare_publisher(key)
         pub.put(payload)
 
     def close(self) -> None:
