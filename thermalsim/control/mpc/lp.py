@@ -464,6 +464,7 @@ class LpLayout:
         """Column of every entry of ``lp``: the layout's pattern, unless ``lp`` has its own (an LP read
         back from HiGHS lacks the entries HiGHS dropped as zeros)."""
         if lp.a_start is self.a_start:
+            assert self.entry_col is not None        # set with the pattern
             return self.entry_col
         return np.repeat(np.arange(self.n_cols), np.diff(lp.a_start))
 
@@ -484,6 +485,7 @@ class LpLayout:
         else:
             entry_col = self._entry_col(lp)
             entry_kept = row_keep[lp.a_index]
+            assert self.slack_cols is not None
             col_keep = ~self.slack_cols | (np.bincount(entry_col, weights=entry_kept, minlength=self.n_cols) > 0)
             entry_kept &= col_keep[entry_col]
             row_pos = np.cumsum(row_keep) - 1

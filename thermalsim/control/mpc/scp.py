@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import highspy
 import numpy as np
@@ -147,16 +148,16 @@ class LpSolution:
     simplex_iterations: int
     seconds: float
     numbers: LpNumbers
-    _highs: object = None                   # the instance that solved it (duals are read from it on demand)
+    _highs: Any = None                      # the instance that solved it (duals are read from it on demand)
     _generation: int = -1                   # that instance's LP count when this LP was solved
-    _copied: object = None                  # HiGHS's solution copied at solve time (duals needed later)
+    _copied: Any = None                     # HiGHS's solution copied at solve time (duals needed later)
     _row_keep: np.ndarray | None = None     # rows HiGHS had (None: all)
     _col_keep: np.ndarray | None = None
     _row_value: np.ndarray | None = None    # full activities, if computed
     _lp: HighsLpArrays | None = None        # the full LP
     _layout: LpLayout | None = None
 
-    def _solved(self) -> object:
+    def _solved(self) -> Any:
         """HiGHS's solution of this LP (copied out only when duals are asked for: ~0.3 ms)."""
         if self._copied is not None:
             return self._copied
@@ -168,6 +169,7 @@ class LpSolution:
     @property
     def row_value(self) -> np.ndarray:
         if self._row_value is None:
+            assert self._layout is not None and self._lp is not None   # set with _row_keep
             self._row_value = self._layout.activity(self._lp, self.col)
         return self._row_value
 
@@ -185,6 +187,7 @@ class LpSolution:
         d = np.asarray(self._solved().col_dual)
         if self._col_keep is None:
             return d
+        assert self._lp is not None                # set with _col_keep
         out = self._lp.col_cost.copy()             # a dropped slack column enters only dropped rows
         out[self._col_keep] = d
         return out
@@ -259,18 +262,19 @@ class ScpSolver:
         u = np.asarray(u, float)
         s = np.asarray(s, float)
         t0, d0 = np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float)
-        states = simulate(t0, d0, None, u, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
+        states = simulate(t0, d0, None, u, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,  # type: ignore[arg-type]  # flows come with `interval`
                           single_region=pb.single_region, interval=mp)
         if reseat_u:
             u_new = free_u_where_no_flow(pb, sd, v, u, s, mp, t_c=states[0])
             # u enters the states only through g_u, which is exactly 0 where no flow: re-simulate only
             # if a re-seated interval carries a (tiny) flow
             if u_new is not u and np.any(v.sum(axis=0)[u_new != u] != 0.0):
-                states = simulate(t0, d0, None, u_new, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub,
+                states = simulate(t0, d0, None, u_new, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub,  # type: ignore[arg-type]  # flows come with `interval`
                                   tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
             u = u_new
         ev = evaluate(pb, Plan(v, u, s), static=sd, interval=mp, states=states)
         self._serial += 1
+        assert ev.mixed_air_c is not None          # the true model always reports mixed air
         return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=ev.mixed_air_c, ev=ev, interval=mp,
                        serial=self._serial)
 
@@ -373,6 +377,7 @@ class ScpSolver:
             return np.ones(lay.n_rows, dtype=bool)
         with np.errstate(invalid="ignore"):
             near = (act - lp.row_lower <= margin) | (lp.row_upper - act <= margin)
+        assert lay.droppable_rows is not None
         return near | ~lay.droppable_rows
 
     def _full_status(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, col_keep: np.ndarray,
@@ -382,7 +387,7 @@ class ScpSolver:
         ``act``: HiGHS's basic variables basic, every nonbasic one at its nearer bound, dropped rows
         basic (they do not bind), dropped slack columns at their lower bound 0. (Reading HiGHS's basic
         variables costs ~0.1 ms; its basis status lists cost ~1 ms per 10,000 entries to convert.)"""
-        basic = np.asarray(hs.getBasicVariables()[1], dtype=np.int64)
+        basic = np.asarray(hs.getBasicVariables()[1], dtype=np.int64)  # type: ignore[attr-defined]  # present in highspy, absent from its stubs
         cs = _nonbasic_status(col, lp.col_lower, lp.col_upper)
         rs = _nonbasic_status(act, lp.row_lower, lp.row_upper)
         cs[~col_keep] = 0
@@ -425,7 +430,7 @@ class ScpSolver:
                 if isinstance(basis, tuple):
                     basis = self._basis(basis[0][col_keep], basis[1][row_keep])
                 if basis is not None:
-                    hs.setBasis(basis)
+                    hs.setBasis(basis)  # type: ignore[call-overload]  # a HighsBasis, or a status pair handled above
                 self._loaded_cols[id(hs)] = col_keep
             c_run = time.process_time()
             hs.run()
@@ -544,6 +549,7 @@ class ScpSolver:
             c0 = time.process_time()
             bounds_only = loaded is not None and loaded[0] == at.serial and kind in bases
             if bounds_only:
+                assert loaded is not None
                 lp, keep = loaded[1], loaded[2]
                 c = self.layout.cols
                 for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
@@ -556,6 +562,7 @@ class ScpSolver:
                 keep = self._near_rows(lp, act)
                 start, start_from = None, None
                 if kind in bases:
+                    assert loaded is not None                   # a kind solved in this solve is loaded
                     start, start_from = hs.getBasis(), (hs, loaded[1], loaded[2], loaded[3], loaded[4])
                 elif kind in carried and kind in o.carry_bases:
                     start = carried.pop(kind)
@@ -876,7 +883,7 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
         return u
     u = u.copy()
     if t_c is None:
-        t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,
+        t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
                           sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
     t = t_c
     t_low = float(np.mean(pb.t_low_c))
