@@ -77,3 +77,70 @@ def test_basis_shift_moves_every_block_one_step_in_time() -> None:
     assert np.array_equal(c[lay.cols["u"]], np.r_[np.arange(1, pb.horizon), pb.horizon - 1])
     assert np.array_equal(r[lay.rows["dynT"]][2], np.r_[np.arange(1, pb.horizon), pb.horizon - 1])
     assert np.array_equal(r[lay.rows["cLo"]][1, :, 1], np.r_[np.arange(1, pb.horizon), pb.horizon - 1])
+
+
+def _full_lp_optimum(solver: ScpSolver, lp) -> float:
+    """The full LP solved from scratch the robust way (presolve and scaling on), for reference."""
+    import highspy
+    hs = highspy.Highs()
+    hs.setOptionValue("output_flag", False)
+    hs.passModel(solver.layout.n_cols, solver.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost,
+                 lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value,
+                 solver._continuous)
+    hs.run()
+    assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
+    return hs.getInfo().objective_function_value
+
+
+@pytest.mark.parametrize("name,margin", [("winter-ns-1200-midday", 3.0), ("summer-sa-1200-midday", 3.0),
+                                         ("winter-sa-0900-morning", 3.0), ("summer-sa-0000-midnight", 0.01),
+                                         ("winter-sa-1700-afternoon", 0.01)])
+def test_rows_by_need_give_the_full_lp_optimum(name: str, margin: float) -> None:
+    """HiGHS gets only the comfort and limit rows within ``margin`` of a bound at the linearisation
+    point; the result is the optimum of the full LP, also when the solution violates a row that was
+    left out (margin 0.01 K: the rows it crosses are added and the LP solved again)."""
+    from thermalsim.control.mpc.scp import ScpOptions, structural_point
+    pb, warm = load_instance(name)
+    solver = ScpSolver(pb, ScpOptions(lp_row_margin_k=margin))
+    sd = static_data(pb)
+    it = solver._start(pb, sd, warm)
+    lay = solver.layout
+    regrown = 0
+    for radius in (None, 0.125, 0.5):
+        x = solver.numbers(pb, sd, it, radius)
+        lp = lay.assemble(x)
+        keep = solver._near_rows(lp, lay.activity(lp, structural_point(lay, it, x, sd.delta_free_k)))
+        assert 0 < keep.sum() < lay.n_rows                 # some rows really are left out
+        res, keep_end, _ = solver._solve_lp(solver._new_highs(), lp, keep, x, None)
+        assert res.ok
+        regrown += int(keep_end.sum() > keep.sum())
+        assert res.objective == pytest.approx(_full_lp_optimum(solver, lp), rel=1e-9, abs=1e-9)
+        act = lay.activity(lp, res.col)                    # the full LP's rows hold at the solution
+        assert max(np.max(lp.row_lower - act), np.max(act - lp.row_upper)) <= 1e-7
+        assert np.array_equal(res.row_value, act) and res.row_dual.shape == (lay.n_rows,)
+        assert np.all(res.row_dual[~keep_end] == 0.0)
+    if margin < 0.1:
+        assert regrown > 0                                 # the re-add path ran
+
+
+def test_carried_basis_keeps_the_fixed_initial_state_nonbasic() -> None:
+    """Shifted one step, a basis gives grid point 0 the old grid point 1's status (basic); the initial
+    state is fixed, so its column is nonbasic in the carried basis (one basic variable per room and
+    state block more would leave HiGHS a nearly singular start)."""
+    pb, _ = load_instance("winter-sa-0900-morning")
+    pb.occupant_heat_comfort = "robust"
+    lay = LpLayout.for_problem(pb)
+    assert lay.heater
+    col = np.zeros(lay.n_cols, dtype=np.int64)
+    row = np.zeros(lay.n_rows, dtype=np.int64)
+    for name in ("T", "H"):
+        col[lay.cols[name][:, 1:]] = 1                 # the states after the fixed first grid point basic
+    c, r = lay.shift_basis(col, row)
+    for name in ("T", "H"):
+        assert np.all(c[lay.cols[name][:, 0]] == 0) and np.all(c[lay.cols[name][:, 1:]] == 1)
+    assert np.count_nonzero(c == 1) == np.count_nonzero(col == 1)   # as many basic states as before
+    # everything else is the plain shift
+    plain, _ = lay.shift_point(col, row)
+    other = np.ones(lay.n_cols, dtype=bool)
+    other[lay.cols["T"][:, 0]] = other[lay.cols["H"][:, 0]] = False
+    assert np.array_equal(c[other], plain[other])
