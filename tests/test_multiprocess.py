@@ -78,10 +78,28 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _service_pids(run_name_prefix: str) -> dict[str, int]:
+def _parent_pid(pid: int) -> int:
+    with open(f"/proc/{pid}/stat") as fh:
+        return int(fh.read().rsplit(")", 1)[1].split()[1])   # field 4, after the command in parentheses
+
+
+def _descends_from(pid: int, root: int) -> bool:
+    """Whether ``pid`` is ``root`` or one of its descendants (so a test only ever signals the
+    processes of its own run, never another test's run with the same name on this machine)."""
+    while pid > 1:
+        if pid == root:
+            return True
+        try:
+            pid = _parent_pid(pid)
+        except (OSError, ValueError, IndexError):
+            return False
+    return False
+
+
+def _service_pids(run_name_prefix: str, root: int) -> dict[str, int]:
     out = {}
     for pid in os.listdir("/proc"):
-        if not pid.isdigit():
+        if not pid.isdigit() or not _descends_from(int(pid), root):
             continue
         try:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
@@ -105,7 +123,7 @@ def test_kill_9_is_reported_within_2_s_and_everything_stops(make_scenario, tmp_p
     log_dir = out / f"{sc.run_id}.logs"
     _pids_of(log_dir)
     time.sleep(1.5)                                    # let it run a few hundred ticks
-    pids = _service_pids(name)
+    pids = _service_pids(name, proc.pid)
     assert victim in pids and "coordinator" in pids and len(pids) == 11, pids
     t_kill = time.time()
     os.kill(pids[victim], signal.SIGKILL)
@@ -189,7 +207,7 @@ def test_sigterm_or_sigint_stops_everything_and_finishes_the_recording(make_scen
     proc = _run_cli(path, out)
     _pids_of(out / f"{sc.run_id}.logs")
     time.sleep(1.0)
-    pids = _service_pids(name)
+    pids = _service_pids(name, proc.pid)
     assert len(pids) == 11
     proc.send_signal(sig)
     proc.communicate(timeout=60)
