@@ -22,6 +22,9 @@ from thermalsim.weather.hourly import BUNDLED_WEATHER
 TICK_S = 30
 TICKS_PER_DAY = 86400 // TICK_S
 PLANT_MODELS = ("two-region-conserving", "two-region-literal", "single-region")
+#: logical: ticks as fast as the services go (every simulated run); wall-clock: tick k starts no
+#: earlier than k * 30 s / speed after the run's start (a building lives in real time)
+PACING_MODES = ("logical", "wall-clock")
 CONTROLLER_KINDS = tuple(SPECS)     # declared in thermalsim/control/registry.py
 UNCERTAINTY_LEVELS = ("none", "low", "medium", "high")
 #: what an error-injection pool holds (docs/occupancy.md §6): the source's real strings only,
@@ -75,6 +78,15 @@ class Scenario:
     occupancy_timezone: str | None = None           # the building's time zone for offset timestamps
     occupancy_weekdays_only: bool = True
     occupancy_holidays: tuple[dt.date, ...] = ()
+    pacing: str = "logical"                         # PACING_MODES: logical time, or paced on the wall clock
+    pacing_speed: float = 1.0                       # wall-clock pacing: simulated seconds per wall second
+    bms_point_map: str | None = None                # [bms] point_map: path of the point map (docs/bms.md)
+    bms_virtual_building: bool = False              # [bms] virtual_building: `thermalsim run` starts one
+
+    @property
+    def paced(self) -> bool:
+        """True if ticks are paced on the wall clock (a real or virtual building)."""
+        return self.pacing == "wall-clock"
 
     @property
     def rooms(self) -> tuple[str, ...]:
@@ -142,7 +154,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "<syntax>", str(exc)) from None
     _known(doc, {"run", "building", "plant", "weather", "occupancy", "controller", "spot", "output", "comfort",
-                 "services"}, path, "<top>")
+                 "services", "pacing", "bms"}, path, "<top>")
     run = _t(doc, "run", path)
     _known(run, {"name", "start_date", "days", "seed", "season", "warmup_days", "duration_h"}, path, "run")
     name = _val(run, "name", str, path, "run.name")
@@ -317,6 +329,35 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     if "/" in services_table or services_table.endswith(".toml"):
         services_table = str(_resolve(services_table, base))
 
+    pc = _t(doc, "pacing", path)
+    _known(pc, {"mode", "speed"}, path, "pacing")
+    pacing = _val(pc, "mode", str, path, "pacing.mode", "logical")
+    if pacing not in PACING_MODES:
+        raise ConfigError(path, "pacing.mode", f"must be one of {list(PACING_MODES)}, got {pacing!r}")
+    speed = _val(pc, "speed", float, path, "pacing.speed", 1.0)
+    if not 0.01 <= speed <= 100000.0:
+        raise ConfigError(path, "pacing.speed", f"must be in 0.01..100000 (simulated s per wall s), got {speed}")
+    if "speed" in pc and pacing != "wall-clock":
+        raise ConfigError(path, "pacing.speed", 'applies to mode = "wall-clock" only')
+
+    bt_ = _t(doc, "bms", path)
+    _known(bt_, {"point_map", "virtual_building"}, path, "bms")
+    point_map: str | None = None
+    if "point_map" in bt_:
+        ref = _val(bt_, "point_map", str, path, "bms.point_map")
+        from thermalsim.bms.pointmap import resolve_point_map
+
+        pm_path = resolve_point_map(ref, base)
+        if not pm_path.is_file():
+            raise ConfigError(path, "bms.point_map", f"no bundled point map or file {ref!r} ({pm_path})")
+        point_map = str(pm_path)
+    virtual = _val(bt_, "virtual_building", bool, path, "bms.virtual_building", False)
+    if virtual and point_map is None:
+        raise ConfigError(path, "bms.virtual_building", "needs bms.point_map (the virtual building's objects)")
+    if point_map is not None and pacing != "wall-clock":
+        raise ConfigError(path, "pacing.mode", 'a building lives in real time: a run with [bms] needs '
+                                               '[pacing] mode = "wall-clock" (and a speed for a virtual building)')
+
     out = _t(doc, "output", path)
     _known(out, {"dir"}, path, "output")
     out_dir = _val(out, "dir", str, path, "output.dir", "runs")
@@ -334,6 +375,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         occupancy_generator=generator, occupancy_hold_time_min=hold_min, occupancy_max_gap_s=max_gap,
         occupancy_timezone=tz_text, occupancy_weekdays_only=weekdays_only,
         occupancy_holidays=tuple(holidays_raw),
+        pacing=pacing, pacing_speed=speed, bms_point_map=point_map, bms_virtual_building=virtual,
     )
 
 
