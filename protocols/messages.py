@@ -15,7 +15,7 @@ __all__ = [
     "Header", "Grant", "RunControl", "ServiceReady", "Progress", "WeatherActual", "WeatherForecast",
     "OccupancyActual", "OccupancyForecast", "OccupancyDayPlan", "RoomStates", "PlantState", "AhuCommand", "AhuState",
     "SpotCommand",
-    "ErrorReport", "Diagnostics", "PROTOCOL_VERSION",
+    "ErrorReport", "Diagnostics", "PacingReport", "PROTOCOL_VERSION",
 ]
 
 #: Bumped on any incompatible change of any message; services refuse to join a run of another.
@@ -314,3 +314,22 @@ class Diagnostics(Header):
     wall_ms: float = F("ms", 0.0, None, "wall-clock time of the work")
     cpu_ms: float = F("ms", 0.0, None, "CPU time of the work (this process)")
     detail: str = F(description="what was timed, free text")
+
+
+@register
+@dataclass(frozen=True)
+class PacingReport(Header):
+    """Coordinator, wall-clock pacing only: how the run kept up with the wall clock so far.
+
+    Tick k is due to start ``k * 30 s / speed`` after the run's start; it is *late* when the
+    run completes it more than one tick period after its end. Machine-dependent (recorded, and
+    skipped by identity checks like ``diag/``): published every simulated hour and at the end."""
+
+    SCHEMA_NAME = "thermalsim.PacingReport"
+    SCHEMA_VERSION = 1
+    speed: float = F("", 0.0, None, "simulated seconds per wall-clock second")
+    ticks_done: int = F("tick", 0, None, "ticks completed by every service so far")
+    late_ticks: int = F("tick", 0, None, "ticks completed more than one tick period after their end")
+    max_late_s: float = F("s", 0.0, None, "largest lateness past a tick's end (wall clock)")
+    behind_s: float = F("s", None, None, "how far the run is behind the wall clock now (negative: ahead)")
+    final: bool = F(description="the run's last report")

@@ -14,6 +14,7 @@ PREFIX = "thermalsim"
 TOPIC_TYPES: dict[str, type] = {
     "clock/grant": m.Grant,
     "clock/control": m.RunControl,
+    "clock/pacing": m.PacingReport,        # wall-clock pacing: machine-dependent, skipped by identity checks
     "svc/{service}/ready": m.ServiceReady,
     "svc/{service}/progress": m.Progress,
     "svc/{service}/error": m.ErrorReport,
@@ -31,7 +32,7 @@ TOPIC_TYPES: dict[str, type] = {
 }
 
 #: topic prefixes whose content depends on the machine (wall clock), never on the scenario
-DIAGNOSTIC_PREFIXES: tuple[str, ...] = ("diag/",)
+DIAGNOSTIC_PREFIXES: tuple[str, ...] = ("diag/", "clock/pacing")
 
 
 @lru_cache(maxsize=4096)

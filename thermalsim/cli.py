@@ -13,7 +13,7 @@ import json
 import logging
 import sys
 from pathlib import Path
-from typing import Callable, TextIO
+from typing import Any, Callable, TextIO
 
 from thermalsim.building import ConfigError
 from thermalsim.exitcodes import ExitCode
@@ -74,11 +74,34 @@ def _analyse(mcap: Path, out_dir: Path | None, *, allow_incomplete: bool = False
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from thermalsim.preflight import preflight
     from thermalsim.scenario import load_scenario
 
     sc = load_scenario(args.scenario)
     out_dir = Path(args.out or sc.output_dir)
+    if sc.bms_point_map is not None and args.in_process:
+        raise ConfigError(sc.path, "bms", "a run against a building (BMS adapter) runs its services as processes; "
+                                          "drop --in-process")
+    if sc.paced and args.in_process:
+        raise ConfigError(sc.path, "pacing.mode", "wall-clock pacing is a multi-process feature; drop --in-process")
+    with _virtual_building(sc, out_dir):
+        return _run_checked(sc, out_dir, args)
+
+
+def _virtual_building(sc: "Any", out_dir: Path) -> "Any":
+    """``[bms] virtual_building = true``: a virtual BACnet building on a free loopback port for
+    the length of the run (its address reaches every service through THERMALSIM_BMS_ADDRESS)."""
+    import contextlib
+
+    if not sc.bms_virtual_building:
+        return contextlib.nullcontext()
+    from thermalsim.bms.virtual_process import virtual_building_process
+
+    return virtual_building_process(sc, out_dir)
+
+
+def _run_checked(sc: "Any", out_dir: Path, args: argparse.Namespace) -> int:
+    from thermalsim.preflight import preflight
+
     # every check before anything starts: a bad input never spawns a process or leaves a file
     preflight(sc, out_dir, create_output=True, emit=log.info)
     scenario_path = str(Path(sc.path))
@@ -167,6 +190,27 @@ def cmd_cache(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_virtual_building(args: argparse.Namespace) -> int:
+    from thermalsim.bms.pointmap import load_point_map, resolve_point_map
+    from thermalsim.bms.virtual import run_virtual_building
+    from thermalsim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    ref = args.point_map or sc.bms_point_map
+    if ref is None:
+        raise ConfigError(sc.path, "bms.point_map", "no point map: give --point-map or set [bms] point_map")
+    pm = load_point_map(resolve_point_map(ref, Path.cwd()) if args.point_map else Path(ref), sc.building)
+    port = args.port if args.port is not None else int(pm.device.address.rpartition(":")[2])
+    if not 0 < port < 65536:
+        raise ConfigError(None, "--port", f"must be in 1..65535, got {port}")
+    speed = args.speed if args.speed is not None else sc.pacing_speed
+    if not speed > 0:
+        raise ConfigError(None, "--speed", f"must be > 0, got {speed}")
+    if not logging.getLogger().isEnabledFor(logging.INFO):
+        logging.getLogger("thermalsim.virtual_building").setLevel(logging.INFO)
+    return run_virtual_building(sc, pm, speed=speed, port=port)
+
+
 def _log_level(text: str) -> str:
     level = text.upper()
     if level not in LOG_LEVELS:
@@ -229,6 +273,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="info (default): size and largest files; clear: delete everything; path: print the folder")
     c.set_defaults(func=cmd_cache)
 
+    vb = sub.add_parser("virtual-building", help="serve a virtual BACnet/IP building (tests and demos of the BMS adapter)",
+                        description="A real BACnet/IP device (bacpypes3) on 127.0.0.1 whose objects are the scenario's "
+                                    "point map, backed by the plant model stepping on the wall clock at the pacing "
+                                    "speed. It waits until its clock point is written (the adapter does it at tick 0). "
+                                    "Stop it with Ctrl-C. See docs/bms.md.")
+    vb.add_argument("scenario", help="scenario TOML path or bundled name (its [bms] point_map, [pacing] speed, data)")
+    vb.add_argument("--point-map", help="point map TOML (default: the scenario's [bms] point_map)")
+    vb.add_argument("--port", type=int, help="UDP port (default: the point map's device address port)")
+    vb.add_argument("--speed", type=float, help="simulated seconds per wall second (default: the scenario's "
+                                                "[pacing] speed)")
+    vb.set_defaults(func=cmd_virtual_building)
+
     from thermalsim.calibrate.cli import add_parser as add_calibrate
     from thermalsim.campaign.cli import add_parser as add_sweep
 
@@ -247,10 +303,13 @@ def _error(message: str, code: ExitCode) -> int:
 
 def _handled(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
     """Run a command; every exception becomes one line on stderr and a code of the table."""
+    from thermalsim.bms.bacnet import DeviceUnreachable
     from thermalsim.occupancy.injection import NoCandidateError
 
     try:
         return int(func(args) or 0)
+    except DeviceUnreachable as exc:           # a BACnet device that does not answer (docs/bms.md)
+        return _error(str(exc), ExitCode.PEER_LOST)
     except OutputError as exc:                 # disk full, unwritable folder: names the path
         return _error(str(exc), ExitCode.OUTPUT_ERROR)
     except ConfigError as exc:

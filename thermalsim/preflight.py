@@ -86,3 +86,21 @@ def preflight(sc: Scenario, out_dir: str | os.PathLike, *, create_output: bool,
              f"prediction; achieved {min(achieved):.2f} .. {max(achieved):.2f} %")
     make_core("controller", sc, sc.run_id)
     emit(f"controller  {sc.controller}: options {sorted(sc.controller_options) or 'none'} accepted")
+    if sc.bms_point_map is not None:
+        check_building(sc, emit)
+
+
+def check_building(sc: Scenario, emit: Emit = lambda line: None) -> None:
+    """The point map against the building's device, before anything is written: the device
+    answers (DeviceUnreachable, within ``(apdu_retries + 1) * apdu_timeout_s``), every mapped
+    object exists with the map's unit, every command point is commandable (ConfigError)."""
+    from thermalsim.services.bms.core import load_scenario_point_map, open_checked_link
+
+    if sc.bms_virtual_building and not os.environ.get("THERMALSIM_BMS_ADDRESS"):
+        emit("building    virtual: `thermalsim run` starts it on a free port (its point map is checked then)")
+        return
+    pm = load_scenario_point_map(sc)
+    with open_checked_link(pm):
+        pass
+    emit(f"building    {pm.device.address}: {len(pm.reads)} readings and {len(pm.writes)} command points of "
+         f"{pm.path} agree with the device (priority {pm.device.priority})")

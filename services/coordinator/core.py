@@ -22,11 +22,13 @@ from dataclasses import dataclass
 from tqdm import tqdm
 
 from thermalsim.protocols import Grant, Progress, ProtocolError, RunControl, ServiceReady, Topics, decode, encode
+from thermalsim.protocols.messages import PacingReport
 from thermalsim.protocols.messages import PROTOCOL_VERSION, ErrorReport
 from thermalsim.runtime.bus import ZenohBus
 from thermalsim.runtime.declare import COORDINATOR
 from thermalsim.runtime.plan import Plan
 from thermalsim.scenario import TICK_S, Scenario
+from thermalsim.services.coordinator.pacing import WallClockPacer
 
 log = logging.getLogger("thermalsim.coordinator")
 
@@ -46,6 +48,8 @@ class CoordinatorResult:
     wall_s: float
     loop_s: float = 0.0          # from the start of tick 0 to the last tick completed
     startup_s: float = 0.0       # from the router's start to every service ready
+    late_ticks: int = 0          # wall-clock pacing: ticks completed more than a tick after their end
+    max_late_s: float = 0.0
 
 
 class Coordinator:
@@ -64,6 +68,8 @@ class Coordinator:
         self.done_through: dict[str, int] = {n: -1 for n in self.planned}
         self.waiting: dict[str, tuple[str, ...]] = {}
         self.granted = 0
+        #: wall-clock pacing (services/coordinator/pacing.py); None: logical time
+        self.pacer = WallClockPacer(sc.pacing_speed, TICK_S) if sc.paced else None
 
     def _publish(self, suffix: str, msg: object) -> None:
         self.bus.publish(self.topics.key(suffix), encode(msg))
@@ -77,6 +83,33 @@ class Coordinator:
         k = max(min(self.done_through.values()), 0)
         self._publish("clock/grant", Grant(run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S,
                                            source=COORDINATOR, until_tick=until, n_ticks=self.sc.n_ticks))
+
+    def _pacing_report(self, done_through: int, final: bool) -> None:
+        pacer = self.pacer
+        assert pacer is not None
+        k = min(max(done_through, 0), self.sc.n_ticks - 1)
+        self._publish("clock/pacing", PacingReport(
+            run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=COORDINATOR, speed=pacer.speed,
+            ticks_done=done_through + 1, late_ticks=pacer.late_ticks, max_late_s=round(pacer.max_late_s, 6),
+            behind_s=round(pacer.behind_s(done_through, time.monotonic()), 6), final=final))
+
+    def _pace(self, low: int, now: float) -> None:
+        """Judge newly completed ticks against the wall clock; log the late ones; report hourly."""
+        pacer = self.pacer
+        if pacer is None:
+            return
+        if not pacer.started:
+            pacer.start(now)
+            log.info("tick 0 complete: pacing on the wall clock from now at %g x real time (a tick every %.3f s)",
+                     pacer.speed, pacer.period_s)
+        before = pacer.checked_through
+        for k, past in pacer.observe(low, now):
+            if pacer.late_ticks <= 5 or pacer.late_ticks % 100 == 0:
+                log.warning("tick %d completed %.3f s after its end on the wall clock (late ticks so far: %d)",
+                            k, past, pacer.late_ticks)
+        hour = 3600 // TICK_S
+        if low // hour != before // hour and low < self.sc.n_ticks - 1:
+            self._pacing_report(low, final=False)
 
     def _events(self, timeout_s: float) -> ServiceReady | None:
         ev = self.bus.recv(timeout_s)
@@ -117,6 +150,13 @@ class Coordinator:
             log.warning("coordinator rejected a message on %s: %s", suffix, exc)
         return None
 
+    def _until(self, low: int) -> int:
+        """The grant: the window past the slowest service, and (paced) no tick before it is due."""
+        until = min(low + 1 + self.window_ticks, self.sc.n_ticks)
+        if self.pacer is not None:
+            until = min(until, self.pacer.grantable(time.monotonic()))
+        return until
+
     def wait_ready(self) -> None:
         ready: set[str] = set()
         digest = self.plan.graph.digest()
@@ -156,28 +196,36 @@ class Coordinator:
             self.wait_ready()
             t_loop = time.monotonic()
             self._control(0, "start", "all services ready")
-            self._grant(min(self.window_ticks, n))
+            self._grant(self._until(low))
             bar = tqdm(total=n, desc=f"{self.sc.name}", unit="tick", disable=not self.progress, mininterval=0.5)
             last_move = time.monotonic()
             while low < n - 1:
-                self._events(0.1)
+                wait = 0.1 if self.pacer is None else min(0.1, self.pacer.until_next_s(time.monotonic()) + 1e-4)
+                self._events(wait)
                 now_low = min(self.done_through.values())
                 if now_low > low:
                     bar.update(now_low - low)
                     low, last_move = now_low, time.monotonic()
-                    until = min(low + 1 + self.window_ticks, n)
-                    if until > self.granted:
-                        self._grant(until)
-                elif time.monotonic() - last_move > self.stall_timeout_s:
+                    self._pace(low, last_move)
+                until = self._until(low)
+                if until > self.granted:
+                    self._grant(until)
+                if now_low <= low and time.monotonic() - last_move > self.stall_timeout_s:
                     culprit = self.plan.graph.blame(self.waiting)
                     raise RunAborted(f"no progress for {self.stall_timeout_s:.0f} s after tick {low}: "
                                      f"waiting on {culprit or 'a cycle of services'} "
                                      f"(blocked: {dict(self.waiting) or 'none reported'})")
             bar.close()
             loop_s = time.monotonic() - t_loop
+            late, max_late = 0, 0.0
+            if self.pacer is not None:
+                self._pacing_report(n - 1, final=True)
+                late, max_late = self.pacer.late_ticks, self.pacer.max_late_s
+                log.info("wall-clock pacing at %g x: %d of %d ticks late (max %.3f s past their end)",
+                         self.pacer.speed, late, n, max_late)
             self._control(n, "stop", "all ticks done")
             self._wait_exit(30.0)
-            return CoordinatorResult("complete", "", n, time.monotonic() - t0, loop_s, t_loop - t0)
+            return CoordinatorResult("complete", "", n, time.monotonic() - t0, loop_s, t_loop - t0, late, max_late)
         except RunAborted as exc:
             k = max(low + 1, 0)
             log.error("run aborted at tick %d: %s", k, exc)

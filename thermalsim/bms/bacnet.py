@@ -179,6 +179,10 @@ class BacnetLink:
         obj = f"device,{self.device.instance}" if self.device.instance is not None else "device,4194303"
         name = self._run(self._rp(obj, "objectName"), self.deadline_s, "reading the device object")
         if isinstance(name, _Failed):
+            if "no-response" in str(name) or "timeout" in str(name).lower():
+                raise DeviceUnreachable(f"BACnet device {self.device.address} did not answer "
+                                        f"({self.device.apdu_retries + 1} tries of {self.device.apdu_timeout_s:g} s; "
+                                        f"is it running, and is device.address right?)")
             raise DeviceUnreachable(f"BACnet device {self.device.address}: device object {obj} answered "
                                     f"{name} (is device.instance right?)")
         return str(name)
@@ -219,16 +223,20 @@ class BacnetLink:
         except ErrorRejectAbortNack as exc:
             return f"{point.name}: write refused: {_error_text(exc)}"
 
-    def write(self, values: Mapping[Point, float]) -> list[str]:
-        """Write every (point, bus value) at its priority, concurrently; returns the refusals."""
+    def write(self, values: Mapping[Point, float]) -> dict[str, str]:
+        """Write every (point, bus value) at its priority, concurrently; returns {field: refusal}."""
         from bacpypes3.primitivedata import Real
 
-        async def all_writes() -> list[str]:
-            jobs = [self._write(p, Real(p.from_bus(v)), p.priority if p.commandable else None)
-                    for p, v in values.items()]
-            return [e for e in await asyncio.gather(*jobs) if e]
+        pts = list(values)
 
-        return self._run(all_writes(), self.deadline_s, "writing set points") if values else []
+        async def all_writes() -> list[str]:
+            jobs = [self._write(p, Real(p.from_bus(values[p])), p.priority if p.commandable else None) for p in pts]
+            return list(await asyncio.gather(*jobs))
+
+        if not pts:
+            return {}
+        errors = self._run(all_writes(), self.deadline_s, "writing set points")
+        return {p.field: e for p, e in zip(pts, errors) if e}
 
     def write_double(self, point: Point, value: float) -> list[str]:
         """A plain (non-commandable) double-precision write: the virtual building's clock."""

@@ -197,4 +197,6 @@ COORDINATOR_OUTPUTS: tuple[Output, ...] = (
     Output("clock/grant", m.Grant, rate=None, recorded=False,
            description="ticks below until_tick may be computed (the run-ahead window)"),
     Output("clock/control", m.RunControl, rate=None, recorded=False, description="start / stop / abort"),
+    Output("clock/pacing", m.PacingReport, rate=None, recorded=True,
+           description="wall-clock pacing: late ticks so far (machine-dependent; wall-clock runs only)"),
 )

@@ -185,6 +185,10 @@ def resolve(specs: Iterable[ServiceSpec]) -> RunGraph:
     for o in COORDINATOR_OUTPUTS:
         if o.topic in owners:
             raise GraphError(f"topic {o.topic!r} belongs to the coordinator, not to {owners[o.topic]!r}")
+    for o in COORDINATOR_OUTPUTS:
+        if o.recorded:                   # the coordinator's recorded events (pacing): receivers check the owner
+            owners[o.topic] = COORDINATOR
+            outputs[o.topic] = o
 
     for s in specs:
         for i in s.inputs:

@@ -69,7 +69,8 @@ def common_args(parser: argparse.ArgumentParser) -> None:
 class ServiceRunner:
     """One service's loop over its Zenoh session (see the module docstring)."""
 
-    def __init__(self, stepper: Stepper, plan: Plan, bus: ZenohBus, topics: Topics, input_timeout_s: float = 300.0):
+    def __init__(self, stepper: Stepper, plan: Plan, bus: ZenohBus, topics: Topics, input_timeout_s: float = 300.0,
+                 progress_every_ticks: int = PROGRESS_EVERY_TICKS):
         self.stepper = stepper
         self.spec = stepper.spec
         self.name = stepper.name
@@ -78,6 +79,8 @@ class ServiceRunner:
         self.bus = bus
         self.topics = topics
         self.input_timeout_s = input_timeout_s
+        #: a run paced on the wall clock reports every tick (the coordinator judges each tick's lateness)
+        self.progress_every = progress_every_ticks
         self.granted = 0
         self.reported = -1
         self.blocked_since = time.monotonic()
@@ -202,7 +205,7 @@ class ServiceRunner:
         if st.next_tick != before:
             self.blocked_since = now
             last = st.next_tick - 1
-            if last // PROGRESS_EVERY_TICKS != (before - 1) // PROGRESS_EVERY_TICKS or st.done:
+            if last // self.progress_every != (before - 1) // self.progress_every or st.done:
                 self._progress(last, (), 0.0)
         elif not st.done and st.next_tick < self.granted and now - self.blocked_since > BLOCKED_REPORT_S \
                 and now - self.last_blocked_report > BLOCKED_REPORT_S:
@@ -334,7 +337,8 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
         core = plan.make_core(name, sc, args.run_id, args.out if spec.records_all else None)
         stepper = Stepper(core, spec, sc.n_ticks, TICK_S)
         with ZenohBus(os.environ.get("THERMALSIM_ZENOH_MODE", "client"), args.endpoint) as bus:
-            runner = ServiceRunner(stepper, plan, bus, Topics(args.run_id), args.input_timeout)
+            runner = ServiceRunner(stepper, plan, bus, Topics(args.run_id), args.input_timeout,
+                                   progress_every_ticks=1 if sc.paced else PROGRESS_EVERY_TICKS)
             runner.handshake()
             cpu_ready = _cpu_s()
             profile_dir = os.environ.get("THERMALSIM_PROFILE_DIR")   # developer aid: cProfile each service
