@@ -78,6 +78,7 @@ class Scenario:
     occupancy_timezone: str | None = None           # the building's time zone for offset timestamps
     occupancy_weekdays_only: bool = True
     occupancy_holidays: tuple[dt.date, ...] = ()
+    command_delay_ticks: int = 0                    # [plant] a command of tick k acts from tick k + this
     pacing: str = "logical"                         # PACING_MODES: logical time, or paced on the wall clock
     pacing_speed: float = 1.0                       # wall-clock pacing: simulated seconds per wall second
     bms_point_map: str | None = None                # [bms] point_map: path of the point map (docs/bms.md)
@@ -187,7 +188,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     building = load_building(bpath)
 
     pt = _t(doc, "plant", path)
-    _known(pt, {"model", "initial_temp_c", "reset_daily"}, path, "plant")
+    _known(pt, {"model", "initial_temp_c", "reset_daily", "command_delay_ticks"}, path, "plant")
     model = _val(pt, "model", str, path, "plant.model", "two-region-conserving")
     if model not in PLANT_MODELS:
         raise ConfigError(path, "plant.model", f"must be one of {list(PLANT_MODELS)}, got {model!r}")
@@ -195,6 +196,10 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     if not -30.0 <= t0 <= 50.0:
         raise ConfigError(path, "plant.initial_temp_c", f"{t0} is outside -30..50 degC")
     reset = _val(pt, "reset_daily", bool, path, "plant.reset_daily", True)
+    delay = _val(pt, "command_delay_ticks", int, path, "plant.command_delay_ticks", 0)
+    if not 0 <= delay < 20:
+        raise ConfigError(path, "plant.command_delay_ticks", f"must be in 0..19 ticks (below the 10-min decision "
+                                                             f"period), got {delay}")
 
     wt = _t(doc, "weather", path)
     _known(wt, {"source", "forecast_uncertainty"}, path, "weather")
@@ -375,7 +380,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         occupancy_generator=generator, occupancy_hold_time_min=hold_min, occupancy_max_gap_s=max_gap,
         occupancy_timezone=tz_text, occupancy_weekdays_only=weekdays_only,
         occupancy_holidays=tuple(holidays_raw),
-        pacing=pacing, pacing_speed=speed, bms_point_map=point_map, bms_virtual_building=virtual,
+        command_delay_ticks=delay, pacing=pacing, pacing_speed=speed, bms_point_map=point_map, bms_virtual_building=virtual,
     )
 
 

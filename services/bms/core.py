@@ -47,7 +47,7 @@ from thermalsim.protocols import AhuState, Diagnostics, ErrorReport, RoomStates
 from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
 from thermalsim.runtime.declare import ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S, Scenario
-from thermalsim.services.plant.core import plant_inputs, plant_outputs
+from thermalsim.services.plant.core import command_due, plant_inputs, plant_outputs
 
 log = logging.getLogger(__name__)
 
@@ -255,8 +255,8 @@ class BmsCore(ServiceCore):
 
     def _targets(self, tick: int, inputs: TickInputs) -> dict[str, float]:
         targets: dict[str, float] = {}
-        if tick % self.sc.decision_period_ticks == 0:
-            cmd = inputs.get("control/ahu")
+        if command_due(self.sc, tick):
+            cmd = inputs.get("control/ahu", lag=self.sc.command_delay_ticks)
             if cmd.room_ids != self.rooms:
                 raise ValueError(f"control/ahu room_ids {cmd.room_ids} do not match the building {self.rooms}")
             if self.watchdog.command(time.monotonic()):

@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from thermalsim.physics.plant import PlantInputs, clip_command, measure, plant_tick
+from thermalsim.physics.plant import (
+    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantInputs, clip_command, measure, plant_tick,
+)
 from thermalsim.physics.thermal import RoomState, euler_stability_limit_s
 from thermalsim.protocols import AhuCommand, AhuState, OccupancyActual, PlantState, RoomStates, SpotCommand, WeatherActual
 from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
 from thermalsim.runtime.declare import EVERY_TICK, Every, Input, Output, ServiceSpec, service_spec
-from thermalsim.scenario import TICK_S, TICKS_PER_DAY
+from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
 
 
 def plant_inputs(ctx: ServiceContext) -> tuple[Input, ...]:
@@ -30,13 +32,28 @@ def plant_inputs(ctx: ServiceContext) -> tuple[Input, ...]:
     inputs = [
         Input("occupancy/actual", OccupancyActual, EVERY_TICK, description="occupant heat O over the tick"),
         Input("weather/actual", WeatherActual, EVERY_TICK, description="outdoor temperature over the tick"),
-        Input("control/ahu", AhuCommand, Every(sc.decision_period_ticks),
-              description="u, r and flows, held for valid_ticks"),
+        command_input(sc),
     ]
     if sc.spot_enabled:
         inputs += [Input(f"spot/{r}/command", SpotCommand, EVERY_TICK, description="heater duty over the tick")
                    for r in sc.rooms]
     return tuple(inputs)
+
+
+def command_input(sc: Scenario) -> Input:
+    """The controller's command: at decision ticks, or ``plant.command_delay_ticks`` d later (the
+    command of tick k acts from tick k + d, a transport delay; before the first one acts the
+    equipment is idle, ``thermalsim.physics.plant.IDLE_*``)."""
+    d = sc.command_delay_ticks
+    return Input("control/ahu", AhuCommand, Every(sc.decision_period_ticks, d), lag_ticks=d,
+                 description="u, r and flows, held for valid_ticks" + (f" (acting {d} tick(s) after the decision)"
+                                                                        if d else ""))
+
+
+def command_due(sc: "Scenario", tick: int) -> bool:
+    """True at the ticks a (delayed) command starts to act."""
+    d = sc.command_delay_ticks
+    return tick >= d and tick % sc.decision_period_ticks == d
 
 
 def plant_outputs() -> tuple[Output, ...]:
@@ -100,8 +117,8 @@ class PlantCore(ServiceCore):
         occ_msg = inputs.get("occupancy/actual")
         if occ_msg.room_ids != self.rooms:
             raise ValueError(f"occupancy/actual room_ids {occ_msg.room_ids} do not match the building {self.rooms}")
-        if tick % self.sc.decision_period_ticks == 0:
-            cmd = inputs.get("control/ahu")
+        if command_due(self.sc, tick):
+            cmd = inputs.get("control/ahu", lag=self.sc.command_delay_ticks)
             if cmd.room_ids != self.rooms:
                 raise ValueError(f"control/ahu room_ids {cmd.room_ids} do not match the building {self.rooms}")
             self.command = cmd
@@ -109,7 +126,10 @@ class PlantCore(ServiceCore):
             # the equipment limits, applied once per command (it holds for valid_ticks)
             self.applied = clip_command(self.building, cmd.supply_temp_c, cmd.recirc_fraction,
                                         np.asarray(cmd.room_flow_m3_s, dtype=float))
-        if self.command is None or tick >= self.command_until:
+        if self.command is None and tick < self.sc.command_delay_ticks:
+            # the first command has not acted yet (plant.command_delay_ticks): the equipment is idle
+            self.applied = (IDLE_SUPPLY_TEMP_C, IDLE_RECIRC_FRACTION, np.full(len(self.rooms), IDLE_ROOM_FLOW_M3_S), [])
+        elif self.command is None or tick >= self.command_until:
             raise RuntimeError(f"tick {tick}: no valid controller command (last valid until {self.command_until})")
         u, r, flows, clipped = self.applied
         heater = (np.array([inputs.get(t).heater_duty for t in self.spot_topics]) if self.spot_topics

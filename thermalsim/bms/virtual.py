@@ -31,17 +31,20 @@ import numpy as np
 
 from thermalsim.bms.bacnet import bacnet_args
 from thermalsim.bms.pointmap import Point, PointMap
-from thermalsim.physics.plant import PlantInputs, clip_command, measure, plant_tick
+from thermalsim.physics.plant import (
+    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantInputs, clip_command, measure, plant_tick,
+)
 from thermalsim.physics.thermal import RoomState
 from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
 
 log = logging.getLogger("thermalsim.virtual_building")
 
 #: what the building's own control does with a command point nobody commands (relinquish
-#: defaults, bus units): supply air at 20 degC, r at the AHU's maximum, no flow, SPOT off
+#: defaults, bus units): the idle equipment of thermalsim.physics.plant (HVAC off), SPOT off
 RELINQUISH_DEFAULTS: dict[str, float] = {
-    "ahu.supply_temp_sp_c": 20.0, "ahu.recirc_sp": 0.8, "rooms.<room>.flow_sp_m3_s": 0.0,
-    "zones.<zone>.flow_sp_m3_s": 0.0, "rooms.<room>.heater_duty_sp": 0.0, "rooms.<room>.fan_speed_sp_m_s": 0.0,
+    "ahu.supply_temp_sp_c": IDLE_SUPPLY_TEMP_C, "ahu.recirc_sp": IDLE_RECIRC_FRACTION,
+    "rooms.<room>.flow_sp_m3_s": IDLE_ROOM_FLOW_M3_S, "zones.<zone>.flow_sp_m3_s": IDLE_ROOM_FLOW_M3_S,
+    "rooms.<room>.heater_duty_sp": 0.0, "rooms.<room>.fan_speed_sp_m_s": 0.0,
 }
 
 

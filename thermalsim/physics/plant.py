@@ -31,6 +31,14 @@ PlantModel = Literal["two-region-conserving", "two-region-literal", "single-regi
 PLANT_MODEL_NAMES: tuple[str, ...] = ("two-region-conserving", "two-region-literal", "single-region")
 
 
+#: what the equipment does before any controller command has acted (a command delayed by
+#: ``plant.command_delay_ticks``; a building's relinquish defaults): supply air at 20 degC,
+#: recirculation 0.8, no flow - the HVAC is off [degC, -, m^3/s]
+IDLE_SUPPLY_TEMP_C = 20.0
+IDLE_RECIRC_FRACTION = 0.8
+IDLE_ROOM_FLOW_M3_S = 0.0
+
+
 @dataclass(frozen=True)
 class PlantInputs:
     """What acts on the building over one tick [t_k, t_k + tau) (arrays in room order)."""
