@@ -113,6 +113,7 @@ class BmsCore(ServiceCore):
         self.estimator = None if self.pm.has_desk_temperatures else DeltaObserver(
             sc.building.stacked_params(), sc.plant_model, float(TICK_S), len(self.rooms))
         self.written: dict[str, float] = {}            # field -> last value written [bus unit]
+        self.baseline: dict[str, float] = {}           # field -> the equipment's value before our first write
         self.written_tick: dict[str, int] = {}
         self.relinquished = True                       # nothing of ours is in the priority arrays
         self.events: list[tuple[str, str]] = []        # (topic, reason) waiting to be published
@@ -145,6 +146,9 @@ class BmsCore(ServiceCore):
                 self._event(f"bms/{field_name}", f"{p.name}: {value:.6g} was left at priority {p.priority} "
                                                  "(a run that did not stop cleanly?); relinquished before the start")
         self.relinquish_all("start-up")
+        # what the equipment does without us: where a rate-limited point's first move starts from
+        found = self.link.read(self.pm.writes)
+        self.baseline = {f: r.value for f, r in found.items() if r.value is not None and math.isfinite(r.value)}
 
     def relinquish_all(self, why: str) -> list[str]:
         """Write Null at our priority on every command point (BACnet relinquish); returns refusals."""
@@ -203,6 +207,8 @@ class BmsCore(ServiceCore):
             if clock is None:
                 return got
             shown = got.get(clock.field, Reading(None)).value
+            log.debug("tick %d: building clock shows %s s (expected %d) at %.4f s after tick 0", tick, shown,
+                      expected, time.time() - self.anchor)
             if shown is not None and shown >= expected - 0.5:
                 if shown > expected + 0.5:
                     self.behind_reads += 1
@@ -285,8 +291,10 @@ class BmsCore(ServiceCore):
                 p = self.pm.get(field_name)
                 assert p is not None
                 prev = self.written.get(field_name)
-                elapsed = (tick - self.written_tick[field_name]) * TICK_S if prev is not None else None
-                c = clamp_write(p, float(target), prev, elapsed)
+                if prev is not None:
+                    c = clamp_write(p, float(target), prev, (tick - self.written_tick[field_name]) * TICK_S)
+                else:                        # the first move, from what the equipment does now (one tick)
+                    c = clamp_write(p, float(target), self.baseline.get(field_name), float(TICK_S))
                 notes += c.notes
                 if refresh or prev is None or c.value != prev:
                     writes[p] = c.value

@@ -144,7 +144,7 @@ class Coordinator:
                         self.waiting.pop(msg.source, None)
             elif parts[2] == "error":
                 rep = decode(ev.payload, ErrorReport)
-                log.warning("service %s rejected a message on %s at tick %d: %s", rep.source, rep.topic, rep.tick,
+                log.warning("service %s reports (%s, tick %d): %s", rep.source, rep.topic, rep.tick,
                             rep.reason)
         except ProtocolError as exc:
             log.warning("coordinator rejected a message on %s: %s", suffix, exc)

@@ -31,6 +31,12 @@ def run_kpis(run: RunData, *, warmup_days: int | None = None, iso_met: float = 1
     iso_kpis, iso_notes = iso_discomfort_kpis(run, iso, warmup_days=wd)
     kpis.update(iso_kpis)
     notes.update(iso_notes)
+    if run.pacing is not None:          # wall-clock pacing (services/coordinator/pacing.py, docs/kpis.md)
+        kpis["pace_speed"] = float(run.pacing["speed"])
+        kpis["pace_late_ticks_n"] = float(run.pacing["late_ticks"])
+        kpis["pace_max_late_s"] = float(run.pacing["max_late_s"])
+        notes["pace_late_ticks_n"] = ("ticks completed more than one tick period after their end on the wall clock "
+                                      "(machine-dependent)")
     if not run.complete:
         notes["complete"] = "the recording ended before the run's last tick; KPIs cover the recorded ticks only"
     assumptions: dict[str, Any] = {

@@ -27,8 +27,9 @@ from thermalsim.bms.safety import Reading
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
-#: objects per ReadPropertyMultiple request (keeps an answer inside one unsegmented BACnet/IP APDU)
-RPM_CHUNK = 16
+#: objects per ReadPropertyMultiple request: an answer of two small properties each stays inside
+#: one unsegmented BACnet/IP APDU (1476 bytes); one request is one snapshot of the building
+RPM_CHUNK = 40
 
 
 class DeviceUnreachable(ConnectionError):
@@ -188,10 +189,21 @@ class BacnetLink:
         return str(name)
 
     def read(self, points: Iterable[Point]) -> dict[str, Reading]:
-        """Present value (in the bus unit) and status flags of each point."""
-        pts = list(points)
+        """Present value (in the bus unit) and status flags of each point. When the points need
+        more than one request and include a clock (``clock.sim_time_s``), the clock is read first
+        and again after the last request; if it moved, everything is read again, so the values
+        belong to one instant of the building."""
+        pts = sorted(points, key=lambda p: p.template != "clock.sim_time_s")
         specs = [(p.object_id, [p.prop, "statusFlags"]) for p in pts]
         got = self._run(self._read_all(specs), self.deadline_s * (1 + len(specs) // RPM_CHUNK), "reading points")
+        clock = pts[0] if pts and pts[0].template == "clock.sim_time_s" else None
+        if clock is not None and (len(specs) > RPM_CHUNK or not self._rpm_ok):
+            for _ in range(3):
+                again = self._run(self._rp(clock.object_id, clock.prop), self.deadline_s, "reading the clock")
+                if str(again) == str(got.get((clock.object_id, clock.prop))):
+                    break
+                got = self._run(self._read_all(specs), self.deadline_s * (1 + len(specs) // RPM_CHUNK),
+                                "reading points")
         out: dict[str, Reading] = {}
         for p in pts:
             raw = got.get((p.object_id, p.prop))

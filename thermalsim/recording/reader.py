@@ -169,6 +169,7 @@ def load_run(path: str | Path) -> RunData:
     have_plan = False
     status: list[tuple[int, str, float]] = []
     errors: list[tuple[int, str, str]] = []
+    pacing: dict[str, float] | None = None
     last_tick = -1
     room_index = {r: i for i, r in enumerate(room_ids)}
     for m in messages:
@@ -203,6 +204,9 @@ def load_run(path: str | Path) -> RunData:
             status.append((k, msg.status, msg.comfort_slack_k))
         elif m.schema == "thermalsim.ErrorReport":
             errors.append((k, msg.topic, msg.reason))
+        elif m.schema == "thermalsim.PacingReport":
+            pacing = {"speed": msg.speed, "ticks_done": float(msg.ticks_done), "late_ticks": float(msg.late_ticks),
+                      "max_late_s": msg.max_late_s, "behind_s": msg.behind_s, "final": float(msg.final)}
     complete = recording_is_complete(meta, finished) and last_tick == n_ticks - 1
     n_valid = last_tick + 1
     if n_valid < n_ticks:
@@ -219,6 +223,6 @@ def load_run(path: str | Path) -> RunData:
         t_oc_c=t_oc[sl], t_un_c=t_un[sl], occupied=occ[sl], fan_speed_m_s=fan[sl], heater_duty=heat[sl],
         t_out_c=t_out[sl], power_kw=power[sl], heating_kw=heating[sl], cooling_kw=cooling[sl], fan_kw=fan_kw[sl],
         spot_heater_kw=spot_kw[sl], supply_temp_c=supply[sl], recirc_fraction=recirc[sl], room_flow_m3_s=flows[sl],
-        predicted_occupancy=predicted, controller_status=status, errors=errors, complete=complete,
+        predicted_occupancy=predicted, controller_status=status, errors=errors, complete=complete, pacing=pacing,
         predicted_occupied=predicted_30s[sl] if have_plan else None,
     )

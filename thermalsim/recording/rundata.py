@@ -45,6 +45,9 @@ class RunData:
     # the 30-s predicted occupancy (from the daily occupancy/day-plan records), (n_ticks, n_rooms);
     # None for recordings without it
     predicted_occupied: np.ndarray | None = None
+    # wall-clock pacing: the coordinator's last clock/pacing report (speed, ticks_done, late_ticks,
+    # max_late_s, behind_s, final); None for a run on logical time
+    pacing: dict[str, float] | None = None
 
     @property
     def n_ticks(self) -> int:

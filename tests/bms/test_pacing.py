@@ -1,0 +1,33 @@
+"""Wall-clock pacing, hand-computed: due times, grants, late ticks (services/coordinator/pacing.py)."""
+from __future__ import annotations
+
+import pytest
+
+from thermalsim.services.coordinator.pacing import WallClockPacer
+
+
+def test_due_times_and_grants_at_300x():
+    p = WallClockPacer(speed=300.0)
+    assert p.period_s == pytest.approx(0.1)
+    assert p.grantable(5.0) == 1                      # only tick 0 before it completes
+    p.start(10.0)                                     # tick 0 complete at t = 10 s
+    assert p.due_s(1) == pytest.approx(10.0) and p.due_s(11) == pytest.approx(11.0)
+    assert p.grantable(10.0) == 2 and p.grantable(10.05) == 2 and p.grantable(10.1) == 3
+    assert p.until_next_s(10.05) == pytest.approx(0.05)
+
+
+def test_late_ticks_are_counted_with_one_tick_of_slack():
+    p = WallClockPacer(speed=30.0)                    # a tick per wall second
+    p.start(0.0)                                      # tick 1 due at 0, ends at 1
+    assert p.observe(1, 1.9) == []                    # 0.9 s past its end: within one tick
+    late = p.observe(3, 5.5)                          # tick 2 ends at 2, tick 3 at 3
+    assert [k for k, _ in late] == [2, 3] and late[0][1] == pytest.approx(3.5)
+    assert p.late_ticks == 2 and p.max_late_s == pytest.approx(3.5)
+    assert p.behind_s(3, 5.5) == pytest.approx(2.5)
+    assert p.observe(3, 9.0) == []                    # judged once
+
+
+def test_real_time_is_speed_one():
+    p = WallClockPacer(speed=1.0)
+    p.start(0.0)
+    assert p.grantable(29.9) == 2 and p.grantable(30.0) == 3
