@@ -55,6 +55,8 @@ log = logging.getLogger(__name__)
 ADDRESS_ENV = "THERMALSIM_BMS_ADDRESS"
 #: diagnostics (wall-clock figures) every this many ticks
 DIAG_EVERY_TICKS = 20
+#: how long (tick periods past a tick's start) the adapter waits for a building clock to show it
+CLOCK_WAIT_TICKS = 3.0
 
 
 class BmsFault(RuntimeError):
@@ -114,6 +116,7 @@ class BmsCore(ServiceCore):
             sc.building.stacked_params(), sc.plant_model, float(TICK_S), len(self.rooms))
         self.written: dict[str, float] = {}            # field -> last value written [bus unit]
         self.baseline: dict[str, float] = {}           # field -> the equipment's value before our first write
+        self.ahu_targets: dict[str, float] = {}        # the last controller command, by field [bus unit]
         self.written_tick: dict[str, int] = {}
         self.relinquished = True                       # nothing of ours is in the priority arrays
         self.events: list[tuple[str, str]] = []        # (topic, reason) waiting to be published
@@ -196,12 +199,14 @@ class BmsCore(ServiceCore):
         return got
 
     def _read_fresh(self, tick: int) -> dict[str, Reading]:
-        """Read at the start of ``tick``; with a building clock, wait (up to half a tick) until it
-        shows that tick's state, and report a building that is ahead (the run fell behind)."""
+        """Read at the start of ``tick``; with a building clock, wait (up to ``CLOCK_WAIT_TICKS``
+        tick periods past the tick's start) until it shows that tick's state - a virtual building
+        on a loaded machine may step late - and report a building that is ahead (the run fell
+        behind) or still behind when the wait ends (stale readings used)."""
         expected = tick * TICK_S
         clock = self.pm.get("clock.sim_time_s")
         assert self.anchor is not None
-        give_up = self.anchor + (tick + 0.5) * self.tick_wall_s
+        give_up = self.anchor + (tick + CLOCK_WAIT_TICKS) * self.tick_wall_s
         while True:
             got = self._read()
             if clock is None:
@@ -217,7 +222,8 @@ class BmsCore(ServiceCore):
                 return got
             if time.time() > give_up:
                 self._event("bms/clock", f"the building still shows t = {shown} s at tick {tick} "
-                                         f"(expected {expected} s) half a tick late: stale readings used")
+                                         f"(expected {expected} s) {CLOCK_WAIT_TICKS} tick periods late: stale "
+                                         "readings used")
                 return got
             time.sleep(min(0.002, self.tick_wall_s / 20))
 
@@ -260,6 +266,8 @@ class BmsCore(ServiceCore):
         return self._drain_events(tick) + out + [("plant/rooms", rooms)]
 
     def _targets(self, tick: int, inputs: TickInputs) -> dict[str, float]:
+        """What the controller wants now: its last command (kept between decisions, so a
+        rate-limited point keeps ramping towards it) and this tick's SPOT commands."""
         targets: dict[str, float] = {}
         if command_due(self.sc, tick):
             cmd = inputs.get("control/ahu", lag=self.sc.command_delay_ticks)
@@ -275,6 +283,9 @@ class BmsCore(ServiceCore):
             else:
                 targets.update({f"zones.{z.id}.flow_sp_m3_s": float(sum(flows[r] for r in z.room_ids))
                                 for z in self.sc.building.zones})
+            self.ahu_targets = dict(targets)
+        elif not self.relinquished:
+            targets.update(self.ahu_targets)
         for topic in self.spot_topics:
             s = inputs.get(topic)
             targets[f"rooms.{s.room_id}.heater_duty_sp"] = s.heater_duty
@@ -304,6 +315,9 @@ class BmsCore(ServiceCore):
         except DeviceUnreachable as exc:
             refused = {p.field: str(exc) for p in writes}
         self.io_wall_s += time.perf_counter() - t0
+        if self.anchor is not None and log.isEnabledFor(logging.DEBUG):
+            log.debug("tick %d: wrote %d point(s) by %.4f s after tick 0: %s", tick, len(writes),
+                      time.time() - self.anchor, {p.field: round(v, 4) for p, v in writes.items()})
         with self.lock:
             for p, value in writes.items():
                 if p.field not in refused:

@@ -10,12 +10,22 @@ than one tick period after its end on the wall clock is *late* - counted, logged
 period of slack because the plant's place reports a tick at its end (a building's meters
 cover the tick only once it is over) and the logger records it after that.
 
+The grant leads the due time by ``LEAD_TICKS`` (one tick): tick k may be computed from one
+period before it is due. A building in the plant's place paces itself on the same clock (it
+reads the building at the start of each tick and reports the tick at its end), and the services
+around it - the data sources, the SPOT agents, the controller - must have their tick-k messages
+ready when it starts tick k, not one bus round trip later; a simulated plant paced on the wall
+clock therefore runs at most one tick ahead of it.
+
 Pure bookkeeping: the caller passes the clock readings (``time.monotonic``).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+
+#: how many ticks the grant runs ahead of the wall clock (see the module docstring)
+LEAD_TICKS = 1
 
 
 @dataclass
@@ -55,17 +65,17 @@ class WallClockPacer:
         return self.start_s + (tick - 1) * self.period_s
 
     def grantable(self, now_s: float) -> int:
-        """How many ticks are due by ``now_s`` (ticks 0 .. n-1 may be computed): only tick 0
-        before the pacer starts."""
+        """How many ticks may be computed by ``now_s`` (ticks 0 .. n-1): the ticks due, plus
+        ``LEAD_TICKS``; before the pacer starts, tick 0 (and the lead)."""
         if self.start_s is None:
-            return 1
-        return int(math.floor((now_s - self.start_s) / self.period_s + 1e-9)) + 2
+            return 1 + LEAD_TICKS
+        return int(math.floor((now_s - self.start_s) / self.period_s + 1e-9)) + 2 + LEAD_TICKS
 
     def until_next_s(self, now_s: float) -> float:
         """Wall seconds until the next tick is due."""
         if self.start_s is None:
             return 0.1
-        return max(self.due_s(self.grantable(now_s)) - now_s, 0.0)
+        return max(self.due_s(self.grantable(now_s) - LEAD_TICKS) - now_s, 0.0)
 
     def behind_s(self, done_through: int, now_s: float) -> float:
         """How far the run is behind the wall clock: now minus the end of the last completed tick."""

@@ -210,9 +210,10 @@ def test_an_out_of_range_command_is_clamped_recorded_and_what_the_device_holds(t
     # tick 1: the first command acts; from the relinquish default 20 degC, 0.5 K per 30-s tick
     assert "ahu.supply_temp_sp_c 30->25 (bounds [12, 25])" in clipped[1]
     assert "ahu.supply_temp_sp_c 25->20.5 (rate 1/min from 20)" in clipped[1]
-    assert run.supply_temp_c[2] == pytest.approx(20.5, abs=1e-5)             # delivered over tick 1 ... 
-    assert run.supply_temp_c[12] == pytest.approx(25.0, abs=1e-5)            # ... and capped from tick 10 on
-    assert all("bounds [12, 25]" in clipped[k] for k in range(1, 20, 7))
+    # delivered over each tick: 20.5, 21.0, ... degC, capped at 25 from tick 10 on
+    np.testing.assert_allclose(run.supply_temp_c[1:11], 20.0 + 0.5 * np.arange(1, 11), atol=1e-5)
+    np.testing.assert_allclose(run.supply_temp_c[10:], 25.0, atol=1e-5)
+    assert all("bounds [12, 25]" in clipped[k] for k in range(1, 10))
 
 
 def test_an_unreachable_device_is_a_clear_error_within_the_stated_time(tmp_path):

@@ -3,16 +3,18 @@ from __future__ import annotations
 
 import pytest
 
-from thermalsim.services.coordinator.pacing import WallClockPacer
+from thermalsim.services.coordinator.pacing import LEAD_TICKS, WallClockPacer
 
 
 def test_due_times_and_grants_at_300x():
     p = WallClockPacer(speed=300.0)
     assert p.period_s == pytest.approx(0.1)
-    assert p.grantable(5.0) == 1                      # only tick 0 before it completes
+    assert LEAD_TICKS == 1
+    assert p.grantable(5.0) == 2                      # tick 0 (and the lead) before tick 0 completes
     p.start(10.0)                                     # tick 0 complete at t = 10 s
     assert p.due_s(1) == pytest.approx(10.0) and p.due_s(11) == pytest.approx(11.0)
-    assert p.grantable(10.0) == 2 and p.grantable(10.05) == 2 and p.grantable(10.1) == 3
+    # due: ticks 0, 1 at t = 10 s; granted one more (the lead)
+    assert p.grantable(10.0) == 3 and p.grantable(10.05) == 3 and p.grantable(10.1) == 4
     assert p.until_next_s(10.05) == pytest.approx(0.05)
 
 
@@ -30,4 +32,4 @@ def test_late_ticks_are_counted_with_one_tick_of_slack():
 def test_real_time_is_speed_one():
     p = WallClockPacer(speed=1.0)
     p.start(0.0)
-    assert p.grantable(29.9) == 2 and p.grantable(30.0) == 3
+    assert p.grantable(29.9) == 3 and p.grantable(30.0) == 4

@@ -111,6 +111,8 @@ class BuildingModel:
 
     def __post_init__(self) -> None:
         self.reset()
+        self.step(dict(RELINQUISH_DEFAULTS))   # warm the kernel (a first call is slow; tick 0 must not be late)
+        self.reset()
 
     def reset(self) -> None:
         self.state = RoomState.uniform(len(self.sc.rooms), self.sc.initial_temp_c)
