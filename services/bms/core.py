@@ -227,7 +227,10 @@ class BmsCore(ServiceCore):
                 return got
             time.sleep(min(0.002, self.tick_wall_s / 20))
 
-    def _judge(self, readings: dict[str, Reading], tick: int) -> tuple[dict[str, float], list[Outbound]]:
+    def _judge(self, readings: dict[str, Reading], tick: int, stamp: int | None = None
+               ) -> tuple[dict[str, float], list[Outbound]]:
+        """Readings of the start of ``tick``, judged; fault reports stamped ``stamp`` (the tick being
+        stepped: the reports of step(k) go out with tick k)."""
         values: dict[str, float] = {}
         faults: list[str] = []
         fatal: list[str] = []
@@ -243,7 +246,8 @@ class BmsCore(ServiceCore):
                                                                  "under its own control")
         for f in faults:
             log.warning("tick %d: %s", tick, f)
-        return values, [(f"svc/{self.name}/error", ErrorReport(**self.header(tick), topic=f"bms/{f.split(' ', 1)[0]}",
+        k = tick if stamp is None else stamp
+        return values, [(f"svc/{self.name}/error", ErrorReport(**self.header(k), topic=f"bms/{f.split(' ', 1)[0]}",
                                                                reason=f[:1000])) for f in faults]
 
     # -- the tick --------------------------------------------------------------------------------
@@ -358,7 +362,7 @@ class BmsCore(ServiceCore):
         if delay > 0:
             time.sleep(delay)
         self.readings = self._read_fresh(tick + 1)
-        self.judged, faults = self._judge(self.readings, tick + 1)
+        self.judged, faults = self._judge(self.readings, tick + 1, stamp=tick)
         out += faults
         out.append(("plant/ahu", self._ahu_state(tick, t_out, heater, notes)))
         if tick % DIAG_EVERY_TICKS == DIAG_EVERY_TICKS - 1:

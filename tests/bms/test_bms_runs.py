@@ -85,7 +85,8 @@ def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp
     feeding the MPC and from pacing (a decision that takes longer than the wall-clock budget
     acts a tick late); stated tolerances: energy within 5 %, pooled discomfort within 2
     percentage points. The pacing report is in the recording."""
-    bms_path, sim_path = write_scenario(tmp_path, "mpcsa", controller="mpc-sa", hours=3.0, night_occupants=True)
+    bms_path, sim_path = write_scenario(tmp_path, "mpcsa", controller="mpc-sa", hours=3.0, night_occupants=True,
+                                        delay=3)
     sc = load_scenario(bms_path)
     with virtual_building_process(sc, tmp_path / "vb"):
         res = Launcher(sc, str(bms_path), tmp_path / "bms", progress=False).run()
@@ -94,7 +95,8 @@ def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp
     sim = _simulate(sim_path, tmp_path / "sim")
     kb, ks = run_kpis(bms)[0], run_kpis(sim)[0]
     c = compare(sim, bms, ks, kb)
-    print("\n".join(c.lines()))
+    behind = [r for _, topic, r in bms.errors if topic == "bms/clock"]
+    print("\n".join(c.lines()), f"\n{len(behind)} ticks behind the building; pacing {bms.pacing}")
     assert np.asarray(bms.occupied).sum() > 500                     # the comparison covers occupied samples
     assert c.energy_sim_kwh > 10.0
     assert abs(c.energy_rel) < 0.05, c.lines()
@@ -174,7 +176,7 @@ def _controller_pid(out: Path, run_id: str) -> int:
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         log = out / f"{run_id}.logs" / "controller.log"
-        ps = subprocess.run(["pgrep", "-f", f"--run-id {run_id} .*--service controller"], capture_output=True, text=True)
+        ps = subprocess.run(["pgrep", "-f", f"run-id {run_id} .*service controller"], capture_output=True, text=True)
         pids = [int(x) for x in ps.stdout.split()]
         if pids and log.exists():
             return pids[0]
@@ -279,24 +281,24 @@ def test_a_stuck_or_bad_reading_is_reported_by_name_then_the_building_is_handed_
     sc = load_scenario(bms_path)
     with virtual_building_process(sc, tmp_path / "vb") as address:
         with Watcher(address, [SP, FLOW]) as watch:
-            launcher = Launcher(sc, str(bms_path), tmp_path / "bms", progress=False)
             import threading
 
-            box: dict = {}
-            th = threading.Thread(target=lambda: box.setdefault("res", launcher.run()))
+            def inject() -> None:          # at 00:10 of the building's day
+                deadline = time.monotonic() + 90
+                while time.monotonic() < deadline:
+                    t = watch.read_now("analogInput 50 presentValue")
+                    if t and float(t) >= 600.0:
+                        break
+                    time.sleep(0.1)
+                watch.write_now("analogInput 2 outOfService", "True")
+                watch.write_now("analogInput 2 presentValue", "150.0")
+
+            th = threading.Thread(target=inject, daemon=True)
             th.start()
-            deadline = time.monotonic() + 90
-            while time.monotonic() < deadline:
-                t = watch.read_now("analogInput 50 presentValue")
-                if t and float(t) >= 600.0:
-                    break
-                time.sleep(0.1)
-            watch.write_now("analogInput 2 outOfService", "True")
-            watch.write_now("analogInput 2 presentValue", "150.0")
-            th.join(120)
+            res = Launcher(sc, str(bms_path), tmp_path / "bms", progress=False).run()   # signals: main thread
+            th.join(30)
             time.sleep(0.3)
         assert _free(watch.samples[-1][1], [SP, FLOW])
-    res = box["res"]
     assert res.exit_code != 0
     path = next((tmp_path / "bms").glob("*.aborted.mcap"))
     run = load_run(path)

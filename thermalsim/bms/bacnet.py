@@ -75,7 +75,7 @@ class BacnetLink:
 
     # -- plumbing ---------------------------------------------------------------------------
     def _run(self, coro: Awaitable[T], timeout_s: float, what: str) -> T:
-        fut = asyncio.run_coroutine_threadsafe(coro, self._loop)   # type: ignore[arg-type]
+        fut: Any = asyncio.run_coroutine_threadsafe(coro, self._loop)   # type: ignore[arg-type]
         try:
             return fut.result(timeout_s)
         except TimeoutError:

@@ -289,9 +289,10 @@ class VirtualBuilding:
         self.app = Application.from_args(bacnet_args(f"{self.host}/8:{self.port}", inst, "thermalsim-virtual-building"))
         for obj in self._make_objects():
             self.app.add_object(obj)
+        clock = self.pm.get("clock.sim_epoch_s")
         log.info("virtual BACnet building on %s:%d (device %d): %d objects, %g x real time; waiting for the clock "
                  "write (%s)", self.host, self.port, inst, len(self.objects), self.speed,
-                 self.pm.get("clock.sim_epoch_s").name if self.pm.has("clock.sim_epoch_s") else "no clock point")
+                 clock.name if clock is not None else "no clock point: it will never start")
         if ready:
             ready()
         try:
