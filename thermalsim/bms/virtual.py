@@ -180,6 +180,11 @@ class VirtualBuilding:
                  world: WorldInputs | None = None):
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
+        if not pm.has("clock.sim_epoch_s"):
+            from thermalsim.building import ConfigError
+
+            raise ConfigError(pm.path, "points", "a virtual building needs clock.sim_epoch_s (a largeAnalogValue): "
+                                                 "it starts its day when the adapter writes it")
         self.sc, self.pm, self.speed, self.port, self.host = sc, pm, speed, port, host
         self.tick_wall_s = TICK_S / speed
         self.model = BuildingModel(sc, world or WorldInputs.for_scenario(sc))
