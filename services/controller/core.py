@@ -36,7 +36,7 @@ import numpy as np
 
 from thermalsim.control.base import ControllerContext, Decision, Observation, hold_supply_temp
 from thermalsim.control.estimator import DeltaObserver
-from thermalsim.control.registry import controller_spec, make_controller
+from thermalsim.control.registry import controller_spec, make_controller, restrict_observation
 from thermalsim.control.schedule import ScheduleController
 from thermalsim.physics.params import PhysicalParams
 from thermalsim.protocols import (
@@ -170,7 +170,7 @@ class ControllerCore(ServiceCore):
         occ_now = (np.array(inputs.get("occupancy/actual").occupied, dtype=np.uint8) if c & (_OCCUPANCY | _STATE)
                    else np.zeros(len(self.rooms), dtype=np.uint8))
         fan, heat = self._spot_prev(tick, inputs)
-        return Observation(
+        return restrict_observation(Observation(
             tick=tick, sim_time_s=tick * TICK_S, local_time=self.ctx_c.local_time(tick * TICK_S),
             t_oc_c=t_oc, t_un_c=t_un, t_base_c=t_base, delta_k=delta, occupied_now=occ_now,
             occupied_recent=self.recent.copy(),
@@ -180,7 +180,7 @@ class ControllerCore(ServiceCore):
             occupancy_forecast=np.array(inputs.get("occupancy/forecast").occupied, dtype=np.uint8)
             if "occupancy_forecast" in c else np.zeros((len(self.rooms), 0), dtype=np.uint8),
             spot_fan_m_s=fan, spot_heater_duty=heat, previous=self.previous,
-        )
+        ), controller_spec(self.sc.controller))
 
     def _advance_estimator(self, tick: int, inputs: TickInputs) -> None:
         if self.estimator is None or tick == 0:
