@@ -71,12 +71,10 @@ def main() -> int:
     kb, ks = run_kpis(bms)[0], run_kpis(sim)[0]
     for line in compare(sim, bms, ks, kb).lines():
         print(line)
-    behind = sum(1 for _, topic, _ in bms.errors if topic == "bms/clock")
-    late_writes = re.findall(r"(\d+) writes finished after their tick", "\n".join(
-        p.read_text() for p in (out / "building").glob("*.logs/bms.log")))
     print(f"pacing      {kb.get('pace_late_ticks_n', float('nan')):.0f} late ticks (max "
-          f"{kb.get('pace_max_late_s', float('nan')):.3f} s past their end); {behind} ticks read behind the "
-          f"building; {late_writes[-1] if late_writes else '?'} writes after their tick")
+          f"{kb.get('pace_max_late_s', float('nan')):.3f} s past their end); "
+          f"{kb.get('bms_behind_ticks_n', float('nan')):.0f} ticks read behind the building; "
+          f"{kb.get('bms_late_writes_n', float('nan')):.0f} ticks with writes after their end")
     print(f"building    CPU {cpu_b:.1f} s (all processes), wall {wall_b:.1f} s "
           f"({bsc.n_ticks * 30 / wall_b:.0f} x real time, start-up included)")
     print(f"simulated   CPU {cpu_s:.1f} s, wall {wall_s:.1f} s (in-process, logical time)")

@@ -296,8 +296,8 @@ class BmsCore(ServiceCore):
             targets[f"rooms.{s.room_id}.fan_speed_sp_m_s"] = s.fan_speed_m_s
         return {f: x for f, x in targets.items() if self.pm.has(f)}
 
-    def _write(self, tick: int, targets: dict[str, float]) -> tuple[list[str], list[str]]:
-        """Clamp and write; returns (clamp notes, write refusals)."""
+    def _write(self, tick: int, targets: dict[str, float]) -> tuple[list[str], list[str], int]:
+        """Clamp and write; returns (clamp notes, write refusals, number of points written)."""
         notes: list[str] = []
         writes: dict[Point, float] = {}
         with self.lock:
@@ -329,7 +329,7 @@ class BmsCore(ServiceCore):
                     self.written_tick[p.field] = tick
             if writes and not refused:
                 self.relinquished = False
-        return notes, list(refused.values())
+        return notes, list(refused.values()), len(writes)
 
     def _start_clock(self) -> None:
         """Tick 0 starts now, with the first command in hand (a controller's first decision may take
@@ -348,14 +348,13 @@ class BmsCore(ServiceCore):
         t_out = float(inputs.get("weather/actual").t_out_c)
         heater = np.array([inputs.get(t).heater_duty for t in self.spot_topics]) if self.spot_topics else \
             np.zeros(len(self.rooms))
-        notes, refused = self._write(tick, self._targets(tick, inputs))
+        notes, refused, n_written = self._write(tick, self._targets(tick, inputs))
         out: list[Outbound] = []
         for err in refused:
             log.error("tick %d: %s", tick, err)
             out.append((f"svc/{self.name}/error", ErrorReport(**self.header(tick), topic="bms/write", reason=err[:1000])))
         end = self.anchor + (tick + 1) * self.tick_wall_s
-        if time.time() > end:
-            self.late_writes += 1
+        self._check_write_in_time(tick, n_written, time.time() - end)
         if self.estimator is not None:
             self.estimator.advance(occ, heater)
         delay = end - time.time()
@@ -371,6 +370,20 @@ class BmsCore(ServiceCore):
                 detail=f"BACnet I/O wall time so far; writes finished after their tick: {self.late_writes}; "
                        f"building ahead of the run: {self.behind_reads}")))
         return self._drain_events(tick) + out
+
+    def _check_write_in_time(self, tick: int, n_written: int, past_end_s: float) -> None:
+        """A write acknowledged after the end of its tick on the wall clock [s past it] may have
+        missed the building's step of that tick (a free-running building integrates tick k at
+        the tick's end): the commands then act from tick k + 1. Reported per tick
+        (``bms/late-write``, counted in the KPI ``bms_late_writes_n``), so a divergence from the
+        simulated twin can be traced to the ticks it comes from (conservative: a write the
+        device applied just in time but acknowledged late is counted too)."""
+        if n_written == 0 or past_end_s <= 0.0:
+            return
+        self.late_writes += 1
+        self._event("bms/late-write", f"tick {tick}: {n_written} set point(s) written {past_end_s:.3f} s after the "
+                                      "tick's end on the wall clock: they may act from tick "
+                                      f"{tick + 1} (late writes so far: {self.late_writes})")
 
     def _ahu_state(self, tick: int, t_out: float, heater: np.ndarray, notes: list[str]) -> AhuState:
         from thermalsim.services.controller.core import project_onto_schema

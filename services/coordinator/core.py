@@ -70,6 +70,9 @@ class Coordinator:
         self.granted = 0
         #: wall-clock pacing (services/coordinator/pacing.py); None: logical time
         self.pacer = WallClockPacer(sc.pacing_speed, TICK_S) if sc.paced else None
+        #: the service in the plant's place: the wall time it completes tick 0 is pacing's origin
+        self.pace_origin_service = plan.graph.owner_of("plant/rooms") if self.pacer is not None else None
+        self.pace_origin_s: float | None = None
 
     def _publish(self, suffix: str, msg: object) -> None:
         self.bus.publish(self.topics.key(suffix), encode(msg))
@@ -93,14 +96,26 @@ class Coordinator:
             ticks_done=done_through + 1, late_ticks=pacer.late_ticks, max_late_s=round(pacer.max_late_s, 6),
             behind_s=round(pacer.behind_s(done_through, time.monotonic()), 6), final=final))
 
+    def _note_pace_origin(self, source: str, tick: int) -> None:
+        """Pacing's origin: the wall time the plant's place reports tick 0 complete. A building
+        (the BMS adapter) starts its clock at tick 0, so grants must follow the same instant: a
+        later origin (the slowest service's tick 0, e.g. a controller's first decision when
+        commands act ``command_delay_ticks`` late) would hold the adapter behind the building for
+        the whole run (docs/bms.md section 4)."""
+        if self.pacer is not None and self.pace_origin_s is None and source == self.pace_origin_service \
+                and tick >= 0:
+            self.pace_origin_s = time.monotonic()
+
     def _pace(self, low: int, now: float) -> None:
         """Judge newly completed ticks against the wall clock; log the late ones; report hourly."""
         pacer = self.pacer
         if pacer is None:
             return
         if not pacer.started:
-            pacer.start(now)
-            log.info("tick 0 complete: pacing on the wall clock from now at %g x real time (a tick every %.3f s)",
+            origin = now if self.pace_origin_s is None else min(self.pace_origin_s, now)
+            pacer.start(origin)
+            log.info("tick 0 complete (%s at %.3f s before the last service): pacing on the wall clock at %g x real "
+                     "time (a tick every %.3f s)", self.pace_origin_service or "every service", now - origin,
                      pacer.speed, pacer.period_s)
         before = pacer.checked_through
         for k, past in pacer.observe(low, now):
@@ -136,6 +151,7 @@ class Coordinator:
                 msg = decode(ev.payload, Progress)
                 if msg.source == parts[1]:
                     self.done_through[msg.source] = max(self.done_through[msg.source], msg.tick)
+                    self._note_pace_origin(msg.source, msg.tick)
                     if msg.waiting_for:
                         self.waiting[msg.source] = tuple(t.split("@", 1)[0] for t in msg.waiting_for.split(","))
                         log.info("%s blocked %.1f s at tick %d waiting for %s", msg.source, msg.blocked_s,

@@ -1,9 +1,11 @@
 """Wall-clock pacing of a run (a real building, or a virtual one at a speed-up factor).
 
-With ``[pacing] mode = "wall-clock"`` the wall clock is followed from the moment tick 0 is
-complete (the plant's place has taken the first command; a controller's first decision may
-take seconds to build, which is start-up, not lateness): tick k >= 1 is due
-``(k - 1) * 30 s / speed`` after that moment (speed 1: real time), and the coordinator never
+With ``[pacing] mode = "wall-clock"`` the wall clock is followed from the moment the service
+in the plant's place has completed tick 0 (with ``command_delay_ticks = 0`` it has taken the
+first command, so a controller's first decision - seconds to build - is start-up, not
+lateness; with a delay the building's clock is already running and a slow first decision is
+late): tick k >= 1 is due ``(k - 1) * 30 s / speed`` after that moment (speed 1: real time;
+the coordinator passes the moment to ``start``), and the coordinator never
 grants a tick before it is due. Pacing holds a run back, it cannot make one faster: a tick the services complete more
 than one tick period after its end on the wall clock is *late* - counted, logged, published on
 ``clock/pacing`` (recorded, so the recording's KPIs carry it) - never silently absorbed. One

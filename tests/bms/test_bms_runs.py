@@ -69,13 +69,38 @@ def test_schedule_run_matches_the_simulated_plant_to_float32_and_a_client_sees_t
     bms = load_run(res.mcap_path)
     sim = _simulate(sim_path, tmp_path / "sim")
     assert bms.n_ticks == sim.n_ticks == 60
-    np.testing.assert_allclose(bms.t_un_c, sim.t_un_c, atol=2e-5)            # float32 of ~21 degC: 1e-6 K
-    np.testing.assert_allclose(bms.t_oc_c, sim.t_oc_c, atol=2e-5)            # estimated desk temperature
-    np.testing.assert_allclose(bms.power_kw, sim.power_kw, rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(bms.supply_temp_c, sim.supply_temp_c, atol=1e-5)
-    c = compare(sim, bms, run_kpis(sim)[0], run_kpis(bms)[0])
-    assert abs(c.energy_rel) < 1e-5, c.lines()
+    # Until the first tick the adapter reports as late (a write after the tick's end, or a reading
+    # of a building already past the tick), the building saw exactly the simulated plant's
+    # commands at exactly its instants: agreement to float32 there. A loaded machine may make
+    # later ticks late; they are reported, and bounded below.
+    k = _first_disturbed_tick(bms)
+    n = bms.n_ticks if k is None else k
+    print(f"first tick reported late: {k}; late writes {topics_count(bms, 'bms/late-write')}, "
+          f"behind {topics_count(bms, 'bms/clock')}")
+    np.testing.assert_allclose(bms.t_un_c[:n + 1], sim.t_un_c[:n + 1], atol=2e-5)   # float32 of ~21 degC: 1e-6 K
+    np.testing.assert_allclose(bms.t_oc_c[:n + 1], sim.t_oc_c[:n + 1], atol=2e-5)   # estimated desk temperature
+    np.testing.assert_allclose(bms.power_kw[:n], sim.power_kw[:n], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(bms.supply_temp_c[:n], sim.supply_temp_c[:n], atol=1e-5)
+    kb = run_kpis(bms)[0]
+    c = compare(sim, bms, run_kpis(sim)[0], kb)
+    if k is None:
+        assert abs(c.energy_rel) < 1e-5, c.lines()
+        assert kb["bms_late_writes_n"] == kb["bms_behind_ticks_n"] == 0
+    else:     # a command a tick late: the SPOT heaters' and the first command's timing shift by 30 s
+        assert kb["bms_late_writes_n"] + kb["bms_behind_ticks_n"] >= 1
+        assert abs(c.energy_rel) < 0.05, c.lines()
+        np.testing.assert_allclose(bms.t_un_c, sim.t_un_c, atol=0.5)
     assert "bms" in bms.metadata.get("services", "")
+
+
+def _first_disturbed_tick(run) -> int | None:
+    """The first tick the adapter reported as not in step with the building (docs/bms.md §4)."""
+    ticks = [k for k, topic, _ in run.errors if topic in ("bms/late-write", "bms/clock")]
+    return min(ticks) if ticks else None
+
+
+def topics_count(run, topic: str) -> int:
+    return sum(t == topic for _, t, _ in run.errors)
 
 
 def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp_path):
@@ -95,8 +120,8 @@ def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp
     sim = _simulate(sim_path, tmp_path / "sim")
     kb, ks = run_kpis(bms)[0], run_kpis(sim)[0]
     c = compare(sim, bms, ks, kb)
-    behind = [r for _, topic, r in bms.errors if topic == "bms/clock"]
-    print("\n".join(c.lines()), f"\n{len(behind)} ticks behind the building; pacing {bms.pacing}")
+    print("\n".join(c.lines()), f"\n{kb['bms_behind_ticks_n']:.0f} ticks behind the building, "
+          f"{kb['bms_late_writes_n']:.0f} with late writes; pacing {bms.pacing}")
     assert np.asarray(bms.occupied).sum() > 500                     # the comparison covers occupied samples
     assert c.energy_sim_kwh > 10.0
     assert abs(c.energy_rel) < 0.05, c.lines()

@@ -79,6 +79,15 @@ def pacing_kpis(run: RunData) -> tuple[dict[str, float], dict[str, str], dict[st
     units = {"pace_speed": "-", "pace_late_ticks_n": "ticks", "pace_max_late_s": "s"}
     notes = {"pace_late_ticks_n": "ticks completed more than one tick period after their end on the wall clock "
                                   "(machine-dependent)"}
+    topics = [topic for _, topic, _ in run.errors]
+    if any(t.startswith("bms/") for t in topics) or "bms" in str(run.metadata.get("services", "")):
+        kpis["bms_late_writes_n"] = float(topics.count("bms/late-write"))
+        kpis["bms_behind_ticks_n"] = float(topics.count("bms/clock"))
+        units.update(bms_late_writes_n="ticks", bms_behind_ticks_n="ticks")
+        notes.update(bms_late_writes_n="ticks whose set points reached the building after the tick's end on the wall "
+                                       "clock (they may act a tick late; machine-dependent)",
+                     bms_behind_ticks_n="ticks read from a building already past them (the run fell behind it; "
+                                        "machine-dependent)")
     return kpis, units, notes
 
 
