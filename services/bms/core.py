@@ -189,12 +189,13 @@ class BmsCore(ServiceCore):
         return [(f"svc/{self.name}/error", ErrorReport(**self.header(tick), topic=t, reason=r[:1000])) for t, r in evs]
 
     # -- readings --------------------------------------------------------------------------------
-    def _read(self) -> dict[str, Reading]:
+    def _read(self, points: list[Point] | None = None) -> dict[str, Reading]:
         t0 = time.perf_counter()
+        pts = self.pm.reads if points is None else points
         try:
-            got = self.link.read(self.pm.reads)
+            got = self.link.read(pts)
         except DeviceUnreachable as exc:
-            got = {p.field: Reading(None, error=str(exc)) for p in self.pm.reads}
+            got = {p.field: Reading(None, error=str(exc)) for p in pts}
         self.io_wall_s += time.perf_counter() - t0
         return got
 
@@ -202,30 +203,32 @@ class BmsCore(ServiceCore):
         """Read at the start of ``tick``; with a building clock, wait (up to ``CLOCK_WAIT_TICKS``
         tick periods past the tick's start) until it shows that tick's state - a virtual building
         on a loaded machine may step late - and report a building that is ahead (the run fell
-        behind) or still behind when the wait ends (stale readings used)."""
+        behind) or still behind when the wait ends (stale readings used). The wait polls the
+        clock alone (one small request), so a late building is not slowed further by full reads."""
         expected = tick * TICK_S
         clock = self.pm.get("clock.sim_time_s")
+        if clock is None:
+            return self._read()
         assert self.anchor is not None
         give_up = self.anchor + (tick + CLOCK_WAIT_TICKS) * self.tick_wall_s
         while True:
-            got = self._read()
-            if clock is None:
-                return got
-            shown = got.get(clock.field, Reading(None)).value
-            log.debug("tick %d: building clock shows %s s (expected %d) at %.4f s after tick 0", tick, shown,
-                      expected, time.time() - self.anchor)
-            if shown is not None and shown >= expected - 0.5:
-                if shown > expected + 0.5:
-                    self.behind_reads += 1
-                    self._event("bms/clock", f"the building shows t = {shown:.0f} s at tick {tick} (t = {expected} s): "
-                                             f"the run is {(shown - expected) / TICK_S:.0f} tick(s) behind it")
-                return got
-            if time.time() > give_up:
-                self._event("bms/clock", f"the building still shows t = {shown} s at tick {tick} "
-                                         f"(expected {expected} s) {CLOCK_WAIT_TICKS} tick periods late: stale "
-                                         "readings used")
-                return got
+            shown = self._read([clock]).get(clock.field, Reading(None)).value
+            if shown is not None and shown >= expected - 0.5 or time.time() > give_up:
+                break
             time.sleep(min(0.002, self.tick_wall_s / 20))
+        got = self._read()
+        shown = got.get(clock.field, Reading(None)).value
+        log.debug("tick %d: building clock shows %s s (expected %d) at %.4f s after tick 0", tick, shown,
+                  expected, time.time() - self.anchor)
+        if shown is None or shown < expected - 0.5:
+            self._event("bms/clock", f"the building still shows t = {shown} s at tick {tick} "
+                                     f"(expected {expected} s) {CLOCK_WAIT_TICKS} tick periods late: stale "
+                                     "readings used")
+        elif shown > expected + 0.5:
+            self.behind_reads += 1
+            self._event("bms/clock", f"the building shows t = {shown:.0f} s at tick {tick} (t = {expected} s): "
+                                     f"the run is {(shown - expected) / TICK_S:.0f} tick(s) behind it")
+        return got
 
     def _judge(self, readings: dict[str, Reading], tick: int, stamp: int | None = None
                ) -> tuple[dict[str, float], list[Outbound]]:
