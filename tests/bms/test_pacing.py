@@ -33,3 +33,33 @@ def test_real_time_is_speed_one():
     p = WallClockPacer(speed=1.0)
     p.start(0.0)
     assert p.grantable(29.9) == 3 and p.grantable(30.0) == 4
+
+
+def test_pacing_starts_when_the_plants_place_completes_tick_0(tmp_path, monkeypatch):
+    """The coordinator's origin is the plant's place's tick 0, not the slowest service's: with a
+    command delay the building's clock runs while the controller makes its first decision, and
+    an origin at the controller's tick 0 held the adapter a tick behind the building all day."""
+    import time as _time
+
+    from bms_helpers import write_scenario
+    from thermalsim.runtime.plan import build_plan
+    from thermalsim.scenario import load_scenario
+    from thermalsim.services.coordinator import core as coordinator_core
+
+    bms_path, _ = write_scenario(tmp_path, "origin", delay=3)
+    sc = load_scenario(bms_path)
+    co = coordinator_core.Coordinator(sc, "r", bus=None, plan=build_plan(sc), progress=False)  # type: ignore[arg-type]
+    assert co.pace_origin_service == "bms"
+    clock = iter([100.0])
+    monkeypatch.setattr(coordinator_core.time, "monotonic", lambda: next(clock))
+    co._note_pace_origin("controller", 0)          # not the plant's place: ignored
+    assert co.pace_origin_s is None
+    co._note_pace_origin("bms", 0)                 # the adapter's tick 0 ends at t = 100 s
+    co._note_pace_origin("bms", 1)                 # later reports do not move it
+    assert co.pace_origin_s == 100.0
+    monkeypatch.setattr(coordinator_core.time, "monotonic", _time.monotonic)
+    co._pace(0, 100.4)                             # every service has tick 0 at t = 100.4 s (a slow decision)
+    assert co.pacer is not None and co.pacer.start_s == 100.0
+    # tick k is due at 100 + (k - 1) 0.1 s: by 100.4 s ticks 0..5 are due and 6 granted (the lead),
+    # at once - the adapter is not held behind its building by the controller's slow start
+    assert co.pacer.grantable(100.4) == 7
