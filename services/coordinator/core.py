@@ -73,6 +73,9 @@ class Coordinator:
         #: the service in the plant's place: the wall time it completes tick 0 is pacing's origin
         self.pace_origin_service = plan.graph.owner_of("plant/rooms") if self.pacer is not None else None
         self.pace_origin_s: float | None = None
+        #: a plant's place without model state (no plant/state) is a building - the BMS adapter - which
+        #: paces itself on the building's clock: the coordinator then measures lateness, never holds it back
+        self.building_paces = self.pace_origin_service is not None and plan.graph.owner_of("plant/state") is None
 
     def _publish(self, suffix: str, msg: object) -> None:
         self.bus.publish(self.topics.key(suffix), encode(msg))
@@ -102,9 +105,22 @@ class Coordinator:
         later origin (the slowest service's tick 0, e.g. a controller's first decision when
         commands act ``command_delay_ticks`` late) would hold the adapter behind the building for
         the whole run (docs/bms.md section 4)."""
-        if self.pacer is not None and self.pace_origin_s is None and source == self.pace_origin_service \
-                and tick >= 0:
-            self.pace_origin_s = time.monotonic()
+        pacer = self.pacer
+        if pacer is None or source != self.pace_origin_service or tick < 0:
+            return
+        now = time.monotonic()
+        if not self.building_paces:
+            if self.pace_origin_s is None:
+                self.pace_origin_s = now
+            return
+        # A building's tick k ends no earlier than (its clock's start + one tick) + k periods, so
+        # now - k periods bounds the origin from above; the least bound is the origin plus the least
+        # report delay - robust to a coordinator starved of CPU when tick 0's report arrived.
+        estimate = now - tick * pacer.period_s
+        if self.pace_origin_s is None or estimate < self.pace_origin_s:
+            self.pace_origin_s = estimate
+            if pacer.started:
+                pacer.reanchor(estimate)
 
     def _pace(self, low: int, now: float) -> None:
         """Judge newly completed ticks against the wall clock; log the late ones; report hourly."""
@@ -169,7 +185,7 @@ class Coordinator:
     def _until(self, low: int) -> int:
         """The grant: the window past the slowest service, and (paced) no tick before it is due."""
         until = min(low + 1 + self.window_ticks, self.sc.n_ticks)
-        if self.pacer is not None:
+        if self.pacer is not None and not self.building_paces:
             until = min(until, self.pacer.grantable(time.monotonic()))
         return until
 

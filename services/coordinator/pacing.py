@@ -12,12 +12,16 @@ than one tick period after its end on the wall clock is *late* - counted, logged
 period of slack because the plant's place reports a tick at its end (a building's meters
 cover the tick only once it is over) and the logger records it after that.
 
+When the plant's place is a building (the BMS adapter: no model state), the building keeps the
+time - the adapter waits for the end of each tick on the building's clock - and the coordinator
+only measures: grants are not held back (a second clock would only hold the adapter behind its
+building), and the origin is the earliest bound the adapter's reports give (tick k ends no
+earlier than origin + k periods). Otherwise (a simulated plant paced on the wall clock):
+
 The grant leads the due time by ``LEAD_TICKS`` (one tick): tick k may be computed from one
-period before it is due. A building in the plant's place paces itself on the same clock (it
-reads the building at the start of each tick and reports the tick at its end), and the services
-around it - the data sources, the SPOT agents, the controller - must have their tick-k messages
-ready when it starts tick k, not one bus round trip later; a simulated plant paced on the wall
-clock therefore runs at most one tick ahead of it.
+period before it is due, so the services downstream of the plant have their tick-k messages
+ready when it starts tick k; a simulated plant paced on the wall clock runs at most one tick
+ahead of it.
 
 Pure bookkeeping: the caller passes the clock readings (``time.monotonic``).
 """
@@ -55,6 +59,12 @@ class WallClockPacer:
         """Tick 0 is complete at ``now_s``: tick 1 is due now."""
         self.start_s = now_s
         self.checked_through = max(self.checked_through, 0)
+
+    def reanchor(self, start_s: float) -> None:
+        """Move the origin earlier (a better estimate of when tick 0 ended); ticks already judged
+        keep their verdicts."""
+        if self.start_s is None or start_s < self.start_s:
+            self.start_s = start_s
 
     @property
     def started(self) -> bool:

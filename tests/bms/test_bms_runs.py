@@ -5,6 +5,7 @@ the run, by an independent client (BAC0), not the adapter's code."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -89,37 +90,37 @@ def test_schedule_run_matches_the_simulated_plant_to_float32_and_a_client_sees_t
     else:
         assert kb["bms_late_writes_n"] + kb["bms_behind_ticks_n"] >= 1
     assert "bms" in bms.metadata.get("services", "")
-    _skip_unless_in_step(kb, bms.n_ticks)
+    _skip_unless_in_step(bms, kb)
     # a few ticks out of step: the SPOT heaters' timing shifts by 30 s there
     assert abs(c.energy_rel) < 0.05, c.lines()
     np.testing.assert_allclose(bms.t_un_c, sim.t_un_c, atol=0.5)
 
 
-#: a run whose adapter reports more ticks out of step with the building than this fraction did not
-#: run at the scenario's speed (a machine too loaded for 300 x): its agreement is not judged
-OUT_OF_STEP_MAX = 0.05
+#: a run whose adapter read the building on average more than this many ticks after their time
+#: (the command delay of the demo: 90 s) did not run at the scenario's speed - a machine too
+#: loaded for 300 x - and its agreement is not judged
+MEAN_LAG_MAX_TICKS = 3.0
 
 
-def _skip_unless_in_step(kpis: dict, n_ticks: int) -> None:
+def mean_lag_ticks(run) -> float:
+    """Mean over the run's ticks of how many ticks the building was ahead when read (the
+    adapter's ``bms/clock`` reports, docs/bms.md section 4; 0 for a tick in step)."""
+    lags = [int(m.group(1)) for _, topic, r in run.errors if topic == "bms/clock"
+            for m in [re.search(r"the run is (\d+) tick", r)] if m]
+    return sum(lags) / max(run.n_ticks, 1)
+
+
+def _skip_unless_in_step(run, kpis: dict) -> None:
     """After the checks that hold at any load (the lateness is reported, counted, recorded),
-    skip - visibly, with the counts - the agreement checks of a run that fell behind the
+    skip - visibly, with the counts - the agreement checks of a run that fell far behind the
     building: a free-running building does not wait (docs/bms.md section 4), so those figures
     measure the machine's load, not the adapter."""
-    out = kpis["bms_late_writes_n"] + kpis["bms_behind_ticks_n"]
-    if out > OUT_OF_STEP_MAX * n_ticks:
-        pytest.skip(f"the machine could not keep 300 x: {out:.0f} of {n_ticks} ticks out of step with the building "
-                    f"({kpis['bms_behind_ticks_n']:.0f} behind, {kpis['bms_late_writes_n']:.0f} late writes, "
-                    f"{kpis['pace_late_ticks_n']:.0f} late ticks); agreement not judged")
-
-
-def _first_disturbed_tick(run) -> int | None:
-    """The first tick the adapter reported as not in step with the building (docs/bms.md §4)."""
-    ticks = [k for k, topic, _ in run.errors if topic in ("bms/late-write", "bms/clock")]
-    return min(ticks) if ticks else None
-
-
-def topics_count(run, topic: str) -> int:
-    return sum(t == topic for _, t, _ in run.errors)
+    lag = mean_lag_ticks(run)
+    if lag > MEAN_LAG_MAX_TICKS:
+        pytest.skip(f"the machine could not keep 300 x: the building was read {lag:.1f} ticks late on average "
+                    f"({kpis['bms_behind_ticks_n']:.0f} of {run.n_ticks} ticks behind, "
+                    f"{kpis['bms_late_writes_n']:.0f} late writes, {kpis['pace_late_ticks_n']:.0f} late ticks); "
+                    "agreement not judged")
 
 
 def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp_path):
@@ -128,9 +129,9 @@ def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp
     occupied samples), against the simulated twin. Differences come from float32 readings
     feeding the MPC and from pacing (a decision that takes longer than the wall-clock budget
     acts a tick late); stated tolerances: energy within 5 %, pooled discomfort within 2
-    percentage points. The pacing report is in the recording. A run the adapter reports as out
-    of step with the building at more than 5 % of its ticks (a machine too loaded to sustain
-    300 x) is reported and its agreement not judged (skipped, with the counts)."""
+    percentage points. The pacing report is in the recording. A run that read the building on
+    average more than 3 ticks late (a machine too loaded to sustain 300 x) is reported and its
+    agreement not judged (skipped, with the counts)."""
     bms_path, sim_path = write_scenario(tmp_path, "mpcsa", controller="mpc-sa", hours=3.0, night_occupants=True,
                                         delay=3)
     sc = load_scenario(bms_path)
@@ -147,7 +148,7 @@ def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp
     assert c.energy_sim_kwh > 10.0
     assert kb["pace_speed"] == 300.0 and bms.pacing is not None and bms.pacing["final"] == 1.0
     assert bms.pacing["late_ticks"] == kb["pace_late_ticks_n"] >= 0
-    _skip_unless_in_step(kb, bms.n_ticks)
+    _skip_unless_in_step(bms, kb)
     assert abs(c.energy_rel) < 0.05, c.lines()
     assert abs(c.discomfort_bms_pct - c.discomfort_sim_pct) < 2.0, c.lines()
 

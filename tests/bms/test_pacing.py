@@ -38,28 +38,47 @@ def test_real_time_is_speed_one():
 def test_pacing_starts_when_the_plants_place_completes_tick_0(tmp_path, monkeypatch):
     """The coordinator's origin is the plant's place's tick 0, not the slowest service's: with a
     command delay the building's clock runs while the controller makes its first decision, and
-    an origin at the controller's tick 0 held the adapter a tick behind the building all day."""
-    import time as _time
-
+    an origin at the controller's tick 0 held the adapter a tick behind the building all day.
+    A building paces itself: the origin is the least bound its reports give (tick k ends no
+    earlier than origin + k periods), and the grants are not held back by the wall clock."""
     from bms_helpers import write_scenario
     from thermalsim.runtime.plan import build_plan
     from thermalsim.scenario import load_scenario
     from thermalsim.services.coordinator import core as coordinator_core
 
-    bms_path, _ = write_scenario(tmp_path, "origin", delay=3)
+    bms_path, sim_path = write_scenario(tmp_path, "origin", delay=3)
     sc = load_scenario(bms_path)
     co = coordinator_core.Coordinator(sc, "r", bus=None, plan=build_plan(sc), progress=False)  # type: ignore[arg-type]
-    assert co.pace_origin_service == "bms"
-    clock = iter([100.0])
+    assert co.pace_origin_service == "bms" and co.building_paces
+    clock = iter([100.0, 100.25, 100.15])
     monkeypatch.setattr(coordinator_core.time, "monotonic", lambda: next(clock))
-    co._note_pace_origin("controller", 0)          # not the plant's place: ignored
+    co._note_pace_origin("controller", 0)          # not the plant's place: ignored (reads no clock)
     assert co.pace_origin_s is None
-    co._note_pace_origin("bms", 0)                 # the adapter's tick 0 ends at t = 100 s
-    co._note_pace_origin("bms", 1)                 # later reports do not move it
+    co._note_pace_origin("bms", 0)                 # the adapter's tick 0 reported at t = 100 s
+    co._note_pace_origin("bms", 1)                 # tick 1 at 100.25 s: bound 100.15 s, no better
     assert co.pace_origin_s == 100.0
-    monkeypatch.setattr(coordinator_core.time, "monotonic", _time.monotonic)
-    co._pace(0, 100.4)                             # every service has tick 0 at t = 100.4 s (a slow decision)
-    assert co.pacer is not None and co.pacer.start_s == 100.0
-    # tick k is due at 100 + (k - 1) 0.1 s: by 100.4 s ticks 0..5 are due and 6 granted (the lead),
-    # at once - the adapter is not held behind its building by the controller's slow start
-    assert co.pacer.grantable(100.4) == 7
+    co._note_pace_origin("bms", 2)                 # tick 2 at 100.15 s: tick 0's report came late
+    assert co.pace_origin_s == pytest.approx(99.95)
+    co._pace(2, 100.4)                             # every service has tick 2 at t = 100.4 s
+    assert co.pacer is not None and co.pacer.start_s == pytest.approx(99.95)
+    co.pacer.reanchor(100.3)                       # later bounds never move it back
+    assert co.pacer.start_s == pytest.approx(99.95)
+    monkeypatch.setattr(coordinator_core.time, "monotonic", lambda: 100.4)
+    assert co._until(2) == min(2 + 1 + co.window_ticks, sc.n_ticks)     # the building keeps the time
+
+    # a simulated plant paced on the wall clock: tick 0's report is the origin, grants follow the clock
+    text = sim_path.read_text() + '\n[pacing]\nmode = "wall-clock"\nspeed = 300.0\n'
+    (tmp_path / "paced-sim.toml").write_text(text)
+    ssc = load_scenario(tmp_path / "paced-sim.toml")
+    co2 = coordinator_core.Coordinator(ssc, "r", bus=None, plan=build_plan(ssc), progress=False)  # type: ignore[arg-type]
+    assert co2.pace_origin_service == "plant" and not co2.building_paces
+    clock2 = iter([100.0, 100.05])
+    monkeypatch.setattr(coordinator_core.time, "monotonic", lambda: next(clock2))
+    co2._note_pace_origin("plant", 0)
+    co2._note_pace_origin("plant", 2)              # a simulated plant may run a tick ahead: no bound
+    assert co2.pace_origin_s == 100.0
+    co2._pace(0, 100.4)
+    assert co2.pacer is not None and co2.pacer.start_s == 100.0
+    monkeypatch.setattr(coordinator_core.time, "monotonic", lambda: 100.4)
+    # tick k is due at 100 + (k - 1) 0.1 s: by 100.4 s ticks 0..5 are due and 6 granted (the lead)
+    assert co2._until(0) == 7
