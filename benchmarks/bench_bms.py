@@ -75,6 +75,10 @@ def main() -> int:
           f"{kb.get('pace_max_late_s', float('nan')):.3f} s past their end); "
           f"{kb.get('bms_behind_ticks_n', float('nan')):.0f} ticks read behind the building; "
           f"{kb.get('bms_late_writes_n', float('nan')):.0f} ticks with writes after their end")
+    lags = [int(m.group(1)) for _, topic, r in bms.errors if topic == "bms/clock"
+            for m in [re.search(r"the run is (\d+) tick", r)] if m]
+    print(f"read lag    {sum(lags) / bms.n_ticks:.2f} ticks on average, at most {max(lags, default=0)} "
+          "(how far the building was ahead when the adapter read it)")
     print(f"building    CPU {cpu_b:.1f} s (all processes), wall {wall_b:.1f} s "
           f"({bsc.n_ticks * 30 / wall_b:.0f} x real time, start-up included)")
     print(f"simulated   CPU {cpu_s:.1f} s, wall {wall_s:.1f} s (in-process, logical time)")
