@@ -123,6 +123,20 @@ def _skip_unless_in_step(run, kpis: dict) -> None:
                     "agreement not judged")
 
 
+def _first_disturbed_tick(run) -> int | None:
+    """The first tick the adapter reported as not in step with the building (docs/bms.md §4)."""
+    ticks = [k for k, topic, _ in run.errors if topic in ("bms/late-write", "bms/clock")]
+    return min(ticks) if ticks else None
+
+
+def _out_of_step_ticks(run) -> set[int]:
+    return {k for k, topic, _ in run.errors if topic in ("bms/late-write", "bms/clock")}
+
+
+def topics_count(run, topic: str) -> int:
+    return sum(t == topic for _, t, _ in run.errors)
+
+
 def test_mpc_sa_against_the_virtual_building_agrees_with_the_simulated_plant(tmp_path):
     """Must show 1, a shorter period: 3 h of the unchanged SPOT-aware MPC at 300 x real time, with
     occupants at their desks from about 01:00 (a synthetic night file, so the short run has
@@ -261,9 +275,16 @@ def test_an_out_of_range_command_is_clamped_recorded_and_what_the_device_holds(t
     # tick 1: the first command acts; from the relinquish default 20 degC, 0.5 K per 30-s tick
     assert "ahu.supply_temp_sp_c 30->25 (bounds [12, 25])" in clipped[1]
     assert "ahu.supply_temp_sp_c 25->20.5 (rate 1/min from 20)" in clipped[1]
-    # delivered over each tick: 20.5, 21.0, ... degC, capped at 25 from tick 10 on
-    np.testing.assert_allclose(run.supply_temp_c[1:11], 20.0 + 0.5 * np.arange(1, 11), atol=1e-5)
-    np.testing.assert_allclose(run.supply_temp_c[10:], 25.0, atol=1e-5)
+    # delivered over each tick: 20.5, 21.0, ... degC, capped at 25 from tick 10 on - except at a
+    # tick the adapter reports out of step (its write reached the building after the tick's
+    # integration: the building ran that tick on the previous value, 0.5 K lower)
+    late = _out_of_step_ticks(run)
+    expected = np.minimum(20.0 + 0.5 * np.arange(run.n_ticks), 25.0)
+    for k in range(1, run.n_ticks):
+        if k in late or k - 1 in late:
+            assert expected[k] - 0.5 - 1e-5 <= run.supply_temp_c[k] <= expected[k] + 1e-5, (k, run.supply_temp_c[k])
+        else:
+            assert run.supply_temp_c[k] == pytest.approx(expected[k], abs=1e-5), (k, sorted(late)[:5])
     assert all("bounds [12, 25]" in clipped[k] for k in range(1, 10))
 
 
