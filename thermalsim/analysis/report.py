@@ -68,6 +68,37 @@ def _iso_for(run: RunData, met: float, clo: float | None, rh_pct: float, tr_c: f
         raise ValueError(f"run {run.run_id}: {exc}") from None
 
 
+def pacing_kpis(run: RunData) -> tuple[dict[str, float], dict[str, str], dict[str, str]]:
+    """Wall-clock pacing figures of a run against a building (docs/kpis.md, docs/bms.md §4), from
+    the coordinator's last ``clock/pacing`` report: (kpis, units, notes); empty on logical time."""
+    if run.pacing is None:
+        return {}, {}, {}
+    p = run.pacing
+    kpis = {"pace_speed": float(p["speed"]), "pace_late_ticks_n": float(p["late_ticks"]),
+            "pace_max_late_s": float(p["max_late_s"])}
+    units = {"pace_speed": "-", "pace_late_ticks_n": "ticks", "pace_max_late_s": "s"}
+    notes = {"pace_late_ticks_n": "ticks completed more than one tick period after their end on the wall clock "
+                                  "(machine-dependent)"}
+    topics = [topic for _, topic, _ in run.errors]
+    if any(t.startswith("bms/") for t in topics) or "bms" in str(run.metadata.get("services", "")):
+        kpis["bms_late_writes_n"] = float(topics.count("bms/late-write"))
+        kpis["bms_behind_ticks_n"] = float(topics.count("bms/clock"))
+        units.update(bms_late_writes_n="ticks", bms_behind_ticks_n="ticks")
+        notes.update(bms_late_writes_n="ticks whose set points reached the building after the tick's end on the wall "
+                                       "clock (they may act a tick late; machine-dependent)",
+                     bms_behind_ticks_n="ticks read from a building already past them (the run fell behind it; "
+                                        "machine-dependent)")
+    return kpis, units, notes
+
+
+def _with_pacing(doc: dict[str, Any], run: RunData) -> dict[str, Any]:
+    kpis, units, notes = pacing_kpis(run)
+    doc["kpis"].update(kpis)
+    doc["units"].update(units)
+    doc["notes"].update(notes)
+    return doc
+
+
 def run_kpis(run: RunData, *, warmup_days: int | None = None, iso_met: float = 1.1, iso_clo: float | None = None,
              iso_rh_pct: float = 50.0, iso_tr_c: float | None = None
              ) -> tuple[dict[str, float], dict[str, str], dict[str, Any], ComfortSeries]:
@@ -79,8 +110,9 @@ def run_kpis(run: RunData, *, warmup_days: int | None = None, iso_met: float = 1
     comfort = comfort_series(run, iso)
     acc = KpiAccumulator.for_run(run, warmup_days=wd, iso=iso, room_limits_c=room_limits_of(run))
     acc.update(run, comfort)
-    doc = kpis_document(acc, run.run_id, run.complete)
+    doc = _with_pacing(kpis_document(acc, run.run_id, run.complete), run)
     kpis = acc.result()
+    kpis.update(pacing_kpis(run)[0])
     return kpis, doc["notes"], doc["assumptions"], comfort
 
 
@@ -104,9 +136,10 @@ def report(run: RunData, out_dir: str | Path, *, timeseries_format: str = "csv",
     comfort = comfort_series(run, iso)
     acc = KpiAccumulator.for_run(run, warmup_days=wd, iso=iso, room_limits_c=room_limits_of(run)).update(run, comfort)
     kpis = acc.result()
+    kpis.update(pacing_kpis(run)[0])
     if timeseries:
         write_timeseries(run, out / f"timeseries.{timeseries_format}", comfort=comfort)
     if plot:
         plot_run(run, out / "plot.png", kpis=kpis, comfort=comfort)
-    write_kpis_json(out / "kpis.json", kpis_document(acc, run.run_id, run.complete))
+    write_kpis_json(out / "kpis.json", _with_pacing(kpis_document(acc, run.run_id, run.complete), run))
     return kpis
