@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import operator
 import reprlib
 import typing
 from dataclasses import dataclass
@@ -157,6 +158,60 @@ def _compile(schema: str, tp: Any, meta: dict[str, Any]) -> Checker:
     return _fast_scalar(schema, tp, _bounded(meta, tp))
 
 
+Quick = typing.Callable[[Any], bool]
+
+
+def _all_of_type(values: tuple[Any, ...], kind: type) -> bool:
+    return all(type(v) is kind for v in values)
+
+
+def _quick(tp: Any, meta: dict[str, Any]) -> Quick:
+    """A predicate that is True only for a value the explicit checker accepts unchanged (exact
+    types, finite, in range) - a cheap pre-test for encoding; False means "check it properly"."""
+    lo, hi = meta.get("minimum"), meta.get("maximum")
+    if typing.get_origin(tp) is tuple:
+        (inner, _e) = typing.get_args(tp)
+        if typing.get_origin(inner) is tuple:
+            row = _quick(inner, meta)
+            return lambda v: type(v) is tuple and all(row(r) for r in v)
+        if inner is float:
+            def floats(v: Any) -> bool:
+                if type(v) is not tuple:
+                    return False
+                if not v:
+                    return True
+                # a finite sum means no element is NaN or infinite, so min and max are meaningful
+                return (_all_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
+                        and (hi is None or max(v) <= hi))
+            return floats
+        if inner is int:
+            bounded = _bounded(meta, int)
+            lo_n, hi_n = bounded["minimum"], bounded["maximum"]
+            return lambda v: type(v) is tuple and (not v or (_all_of_type(v, int) and lo_n <= min(v) and max(v) <= hi_n))
+        if inner is str:
+            if "choices" in meta:
+                allowed = frozenset(meta["choices"])
+                return lambda v: type(v) is tuple and _all_of_type(v, str) and allowed.issuperset(v)
+            return lambda v: type(v) is tuple and _all_of_type(v, str)
+        return lambda v: False
+    if tp is float:
+        if lo is not None and hi is not None:
+            return lambda v: type(v) is float and lo <= v <= hi
+        return lambda v: (type(v) is float and math.isfinite(v) and (lo is None or v >= lo)
+                          and (hi is None or v <= hi))
+    if tp is int:
+        lo_i, hi_i = meta["minimum"], meta["maximum"]
+        return lambda v: type(v) is int and lo_i <= v <= hi_i
+    if tp is str:
+        if "choices" in meta:
+            choices = frozenset(meta["choices"])
+            return lambda v: type(v) is str and v in choices
+        return lambda v: type(v) is str
+    if tp is bool:
+        return lambda v: type(v) is bool
+    return lambda v: False
+
+
 def _checkers(cls: type[Any]) -> tuple[tuple[str, Checker], ...]:
     return _plan(cls).checkers
 
@@ -167,17 +222,22 @@ def _field_names(cls: type[Any]) -> tuple[str, ...]:
 
 def validate(msg: Any) -> None:
     """Check a message object's field values (types, finiteness, ranges); raise ProtocolError."""
-    for name, check in _checkers(type(msg)):
-        check(name, getattr(msg, name))
+    cls = type(msg)
+    plan = _PLANS.get(cls) or _plan(cls)
+    _validate_values(plan, msg, plan.getter(msg))
+
+
+def _validate_values(plan: "_Plan", msg: Any, values: tuple[Any, ...]) -> None:
+    """``validate`` on the field values already read: the quick test accepts the common valid
+    message; anything it doubts goes through the explicit checkers, which name the bad field."""
+    for quick, value in zip(plan.quick, values):
+        if not quick(value):
+            for name, check in plan.checkers:
+                check(name, getattr(msg, name))
+            break
     post = getattr(msg, "check", None)
     if post is not None:
         post()
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, tuple):
-        return [_plain(v) for v in value]
-    return value
 
 
 def encode(msg: Any, *, limits: WireLimits | None = None) -> bytes:
@@ -185,14 +245,14 @@ def encode(msg: Any, *, limits: WireLimits | None = None) -> bytes:
 
     ``limits``: also refuse what a receiver under these limits would refuse (too large, a list
     too long, a tick outside the run), so a publisher learns of it here rather than through a
-    message that never arrives.
+    message that never arrives. Tuples go on the wire as msgpack arrays, as lists do.
     """
-    validate(msg)
     cls = type(msg)
-    body: dict[str, Any] = {"schema": cls.SCHEMA_NAME, "schema_version": cls.SCHEMA_VERSION}
-    for name in _field_names(cls):
-        body[name] = _plain(getattr(msg, name))
-    raw = msgpack.packb(body, use_bin_type=True)
+    plan = _PLANS.get(cls) or _plan(cls)
+    values = plan.getter(msg)
+    _validate_values(plan, msg, values)
+    body: dict[str, Any] = dict(zip(plan.wire_keys, (cls.SCHEMA_NAME, cls.SCHEMA_VERSION, *values)))
+    raw: bytes = msgpack.packb(body, use_bin_type=True)
     if limits is not None:
         _check_limits(cls.SCHEMA_NAME, body, limits, len(raw))
     return raw
@@ -308,6 +368,12 @@ class _Plan:
     #: build instances from the validated values directly: what the generated ``__init__`` of a
     #: frozen dataclass without ``__post_init__`` does, without its per-field ``object.__setattr__``
     direct_init: bool
+    #: the field values of a message, as a tuple in definition order
+    getter: typing.Callable[[Any], tuple[Any, ...]]
+    #: per field, the encoder's quick pre-test (``_quick``)
+    quick: tuple[Quick, ...]
+    #: the keys of the wire map: "schema", "schema_version", then the fields
+    wire_keys: tuple[str, ...]
 
 
 _PLANS: dict[type[Any], _Plan] = {}   # a cache, filled on first use of each class
@@ -321,10 +387,19 @@ def _plan(cls: type[Any]) -> _Plan:
         names = tuple(f.name for f in fields)
         checkers = tuple((f.name, _compile(cls.SCHEMA_NAME, hints[f.name], dict(f.metadata))) for f in fields)
         direct = not hasattr(cls, "__post_init__") and "__slots__" not in cls.__dict__ and all(f.init for f in fields)
+        quick = tuple(_quick(hints[f.name], _bounded(dict(f.metadata), hints[f.name])) for f in fields)
         plan = _PLANS[cls] = _Plan(hints, names, checkers, len(names) + 2,
                                    frozenset((*names, "schema", "schema_version")),
-                                   callable(getattr(cls, "check", None)), direct)
+                                   callable(getattr(cls, "check", None)), direct, _values_getter(names), quick,
+                                   ("schema", "schema_version", *names))
     return plan
+
+
+def _values_getter(names: tuple[str, ...]) -> typing.Callable[[Any], tuple[Any, ...]]:
+    if len(names) == 1:
+        only = names[0]
+        return lambda msg: (getattr(msg, only),)
+    return operator.attrgetter(*names)
 
 
 def decode(payload: bytes | bytearray | memoryview, expected: type[T] | None = None, *,

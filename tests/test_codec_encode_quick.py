@@ -1,0 +1,97 @@
+"""The encoder's quick pre-test must never accept what the explicit field checkers refuse.
+
+``encode`` first runs a cheap per-field test and uses the explicit checkers only when that
+test doubts a value. Here every field of a valid message of every type is replaced by values
+near and beyond its limits (NaN, infinities, bounds +- a little, wrong but convertible types,
+lists for tuples, one bad element inside a list) and the outcome - bytes, or the error text -
+is compared with the reference encoder: every field through the explicit checkers, tuples
+turned into lists, then msgpack.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import random
+import sys
+import typing
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import numpy as np
+import pytest
+
+from thermalsim.protocols.codec import ProtocolError, _plan, encode, message_types
+
+sys.path.insert(0, str(Path(__file__).parent))
+from wire_samples import sample_message  # noqa: E402
+
+
+def _as_lists(value: Any) -> Any:
+    return [_as_lists(v) for v in value] if isinstance(value, tuple) else value
+
+
+def reference_encode(msg: Any) -> bytes:
+    """The encoder before the quick pre-test (git 20a3e93)."""
+    for name, check in _plan(type(msg)).checkers:
+        check(name, getattr(msg, name))
+    post = getattr(msg, "check", None)
+    if post is not None:
+        post()
+    cls = type(msg)
+    body = {"schema": cls.SCHEMA_NAME, "schema_version": cls.SCHEMA_VERSION}
+    for f in dataclasses.fields(cls):
+        body[f.name] = _as_lists(getattr(msg, f.name))
+    return msgpack.packb(body, use_bin_type=True)
+
+
+def outcome(fn: Any, msg: Any) -> tuple[str, Any]:
+    try:
+        return "ok", fn(msg)
+    except ProtocolError as exc:
+        return "refused", str(exc)
+    except Exception as exc:  # noqa: BLE001 - e.g. msgpack's OverflowError: the same in both
+        return type(exc).__name__, str(exc)
+
+
+def _variants(value: Any, meta: dict[str, Any]) -> list[Any]:
+    lo, hi = meta.get("minimum"), meta.get("maximum")
+    out: list[Any] = [None, True, "x", math.nan, math.inf, -math.inf, 0, 0.0, 1, -1, 10**30, np.float64(1.5),
+                      np.int64(1)]
+    for b in (lo, hi):
+        if b is not None:
+            out += [b, b - 1, b + 1, float(b), float(b) - 1e-9, float(b) + 1e-9]
+    if isinstance(value, tuple):
+        out += [list(value), (), value + value]
+        for i in range(min(len(value), 2)):
+            for bad in out[:13] + [list(value[i]) if isinstance(value[i], tuple) else value[i]]:
+                out.append(value[:i] + (bad,) + value[i + 1:])
+        if value and isinstance(value[0], tuple) and value[0]:
+            for bad in (math.nan, -1, 2, True, 1.0):
+                out.append(((bad,) + value[0][1:],) + value[1:])
+    return out
+
+
+def _with(msg: Any, name: str, value: Any) -> Any:
+    new = object.__new__(type(msg))
+    new.__dict__.update(msg.__dict__)
+    new.__dict__[name] = value
+    return new
+
+
+@pytest.mark.parametrize("schema", sorted(message_types()))
+def test_quick_pretest_accepts_and_refuses_exactly_what_the_checkers_do(schema: str) -> None:
+    cls = message_types()[schema]
+    base = sample_message(cls, rng=random.Random(3))
+    assert outcome(encode, base) == outcome(reference_encode, base)
+    hints = typing.get_type_hints(cls)
+    n_checked = 0
+    for f in dataclasses.fields(cls):
+        meta = dict(f.metadata)
+        if hints[f.name] is int or typing.get_args(hints[f.name])[:1] == (int,):
+            meta.setdefault("minimum", 0)
+        for v in _variants(getattr(base, f.name), meta):
+            msg = _with(base, f.name, v)
+            assert outcome(encode, msg) == outcome(reference_encode, msg), (f.name, v)
+            n_checked += 1
+    assert n_checked > 20
