@@ -41,14 +41,14 @@ class OccupancyCore(ServiceCore):
         # the occupancy package is imported when a core is built, not to declare one
         from thermalsim.cache import cache_dir
         from thermalsim.occupancy.injector import OccupancyInjector
-        from thermalsim.occupancy.setup import scenario_assignment, scenario_pool
+        from thermalsim.occupancy.setup import PROCESS_POOL_MEMO, scenario_assignment, scenario_pool
 
         super().__init__(ctx, spec)
         scenario = ctx.scenario
         self.sc = scenario
         self.rooms = scenario.rooms
         # pool, actual strings and predictions: thermalsim/occupancy/setup.py (docs/occupancy.md §6)
-        pool = scenario_pool(scenario, cache_dir=cache_dir())
+        pool = scenario_pool(scenario, cache_dir=cache_dir(), memo=PROCESS_POOL_MEMO)
         log.info("occupancy pool: %s", pool.describe())
         self.assignment = scenario_assignment(scenario, pool)
         self.injector = OccupancyInjector.from_assignment(self.assignment)

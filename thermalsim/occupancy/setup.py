@@ -21,15 +21,18 @@ Paper §4.2 (Jain et al., Energy Informatics 1:60, 2018); docs/occupancy.md §6.
 """
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 import os
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from thermalsim.occupancy.datasets import load_generic_csv
+from thermalsim.occupancy.datasets import data_path, load_generic_csv
 from thermalsim.occupancy.injection import (
     PAPER_ERROR_LEVELS_PCT,
     NoCandidateError,
@@ -169,8 +172,15 @@ def _reason_summary(excluded: tuple[tuple[OccupancyDay, str], ...]) -> str:
     return ", ".join(f"{n} {r}" for r, n in sorted(reasons.items()))
 
 
-def scenario_pool(sc: Scenario, *, cache_dir: str | os.PathLike | None = None) -> ScenarioPool:
-    """The pool a scenario draws from (docs/occupancy.md §6); deterministic in the scenario."""
+def scenario_pool(sc: Scenario, *, cache_dir: str | os.PathLike | None = None,
+                  memo: PoolMemo | None = None) -> ScenarioPool:
+    """The pool a scenario draws from (docs/occupancy.md §6); deterministic in the scenario.
+
+    ``memo``: reuse a pool this process built before from the same inputs (:class:`PoolMemo`).
+    """
+    if memo is not None:
+        return memo.get(sc, lambda: scenario_pool(sc, cache_dir=cache_dir),
+                        extra=(None if cache_dir is None else str(cache_dir),))
     src = source_days(sc)
     n_gen = sc.occupancy_pool_generated if sc.occupancy_pool == "real+generated" else 0
     note = f"hold {src.hold_time_s:g} s" if src.hold_time_s else ""
@@ -178,7 +188,78 @@ def scenario_pool(sc: Scenario, *, cache_dir: str | os.PathLike | None = None) -
                      calibration_note=note, cache_dir=cache_dir)
     actual = np.array([i for i, d in enumerate(pool.days) if not d.generated and d.occupied_fraction > 0],
                       dtype=np.int64)
+    actual.setflags(write=False)       # immutable like the pool's arrays, so a reused pool is unchanged
     return ScenarioPool(pool, src, actual)
+
+
+#: the ``occupancy_*`` fields of a scenario that only the assignment reads (which strings are
+#: actual and which predictions are drawn), not the pool: runs differing only in these share it
+ASSIGNMENT_ONLY_FIELDS = frozenset({"occupancy_error_pct", "occupancy_pattern", "occupancy_tolerance_pct",
+                                    "occupancy_replace", "occupancy_actuals"})
+
+
+def _source_digest(sc: Scenario) -> str:
+    """sha256 of the bytes the pool is read from: every bundled occupancy file, or the CSV."""
+    h = hashlib.sha256()
+    if sc.occupancy_source == "bundled":
+        stack = [data_path()]
+        files = []
+        while stack:
+            node = stack.pop()
+            for child in node.iterdir():
+                (stack if child.is_dir() else files).append(child)
+        for f in sorted(files, key=lambda n: str(n)):
+            h.update(f"{f}\0".encode())
+            h.update(f.read_bytes())
+    else:
+        h.update(Path(sc.occupancy_source).read_bytes())
+    return h.hexdigest()
+
+
+def pool_key(sc: Scenario) -> tuple[object, ...]:
+    """What a scenario's pool is built from: every ``occupancy_*`` field of the scenario except
+    the assignment's (:data:`ASSIGNMENT_ONLY_FIELDS`; a field added later is part of the key
+    unless named there), and the digest of the source files' bytes."""
+    fields = tuple((f.name, getattr(sc, f.name)) for f in dataclasses.fields(sc)
+                   if f.name.startswith("occupancy_") and f.name not in ASSIGNMENT_ONLY_FIELDS)
+    return fields + (("source_sha256", _source_digest(sc)),)
+
+
+class PoolMemo:
+    """Pools built by this process, reused by later runs with the same :func:`pool_key`.
+
+    A campaign worker runs many scenarios that differ only in error level, pattern, strategy
+    or date; their pool (the bundled strings, the generated ones, the error matrix) is the
+    same, and building it is most of a non-MPC run's start-up. The key holds the source files'
+    digest, so a changed file is a new pool. A pool is immutable (frozen dataclasses,
+    read-only arrays), so reusing one cannot change a result; at most ``max_entries`` are
+    kept (least recently used dropped).
+    """
+
+    def __init__(self, max_entries: int = 4):
+        self.max_entries = max_entries
+        self._pools: OrderedDict[tuple[object, ...], ScenarioPool] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, sc: Scenario, build: Callable[[], ScenarioPool], extra: tuple[object, ...] = ()) -> ScenarioPool:
+        """The pool of ``pool_key(sc) + extra`` (``extra``: e.g. the error-matrix cache folder
+        the build writes to), built with ``build`` if this process has none."""
+        key = pool_key(sc) + extra
+        pool = self._pools.get(key)
+        if pool is not None:
+            self._pools.move_to_end(key)
+            self.hits += 1
+            return pool
+        self.misses += 1
+        pool = self._pools[key] = build()
+        while len(self._pools) > self.max_entries:
+            self._pools.popitem(last=False)
+        return pool
+
+
+#: the memo the occupancy service uses: one per process (a campaign worker, a service process)
+PROCESS_POOL_MEMO = PoolMemo()
 
 
 def needed_candidates(sc: Scenario) -> int:
