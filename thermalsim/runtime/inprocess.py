@@ -63,15 +63,18 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                           if (st.records_all and graph.outputs[topic].recorded and st.name != graph.owners[topic])
                           or (not st.records_all and topic in st.spec.subscriptions())]
     recorded = {t for t, o in graph.outputs.items() if o.recorded}
+    # per topic: whether the recorder needs its bytes, and the receivers' offer methods
+    delivery = {topic: (topic in recorded, tuple(st.offer for st in sts)) for topic, sts in readers.items()}
 
     def route(topic: str, msg: Any) -> None:
-        if recorders and topic in recorded:
+        needs_bytes, offers = delivery[topic]
+        if needs_bytes:
             raw: bytes | None = encode(msg)          # validates; the recorder needs the bytes
         else:
             validate(msg)
             raw = None
-        for st in readers[topic]:
-            st.offer(topic, msg, raw)
+        for offer in offers:
+            offer(topic, msg, raw)
         for watch in watchers:
             watch(topic, msg)
 

@@ -126,20 +126,27 @@ class Stepper:
     def advance(self, until: int) -> list[Outbound]:
         """Run every tick below ``until`` whose inputs are in; return what the core published."""
         out: list[Outbound] = []
-        limit = min(until, self.n_ticks)
+        limit = until if until < self.n_ticks else self.n_ticks
         self.fresh = False
-        while self.next_tick < limit:
-            k = self.next_tick
+        core, by_tick, keep, records_all = self.core, self._by_tick, self._keep, self.records_all
+        k = self.next_tick
+        while k < limit:
             if not self.released:
-                out += self._checked(self.core.release(k), k)
+                released = core.release(k)
+                if released:
+                    out += self._checked(released, k)
                 self.released = True
-            if not self.ready():
-                break
-            inputs = TickInputs(k, self._by_tick, self._allowed,
-                                self._records.pop(k, []) if self.records_all else None)
-            out += self._checked(self.core.step(k, inputs), k)
-            self._by_tick.pop(k - self._keep, None)
-            self.next_tick = k + 1
+            # ready(): every input the declaration requires at tick k is in (inlined: per tick)
+            for topic, lag in (self._schedule[(k - keep) % self._period] if k >= keep else self.spec.required_at(k)):
+                bucket = by_tick.get(k - lag)
+                if bucket is None or topic not in bucket:
+                    return out
+            inputs = TickInputs(k, by_tick, self._allowed, self._records.pop(k, []) if records_all else None)
+            stepped = core.step(k, inputs)
+            if stepped:
+                out += self._checked(stepped, k)
+            by_tick.pop(k - keep, None)
+            k = self.next_tick = k + 1
             self.released = False
         return out
 
