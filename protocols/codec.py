@@ -161,8 +161,12 @@ def _compile(schema: str, tp: Any, meta: dict[str, Any]) -> Checker:
 Quick = typing.Callable[[Any], bool]
 
 
+_ONLY = {kind: frozenset((kind,)) for kind in (int, float, str, bool)}
+
+
 def _all_of_type(values: tuple[Any, ...], kind: type) -> bool:
-    return all(type(v) is kind for v in values)
+    """Every element is exactly of type ``kind`` (not a subclass: bool is not an int here)."""
+    return _ONLY[kind].issuperset(map(type, values))
 
 
 def _quick(tp: Any, meta: dict[str, Any]) -> Quick:
@@ -212,6 +216,51 @@ def _quick(tp: Any, meta: dict[str, Any]) -> Quick:
     return lambda v: False
 
 
+def _float_items_ok(v: Any, lo: float | None, hi: float | None) -> bool:
+    """``_quick`` for a tuple of floats, as one call (the generated class test uses it)."""
+    if type(v) is not tuple:
+        return False
+    if not v:
+        return True
+    # a finite sum means no element is NaN or infinite, so min and max are meaningful
+    return (_all_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
+            and (hi is None or max(v) <= hi))
+
+
+def _class_quick(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...],
+                 per_field: tuple[Quick, ...]) -> typing.Callable[[tuple[Any, ...]], bool]:
+    """All of a class's ``_quick`` tests as one generated function of the field values: the
+    scalar tests inlined (no call per field), a tuple of floats in one helper call, anything
+    else through its per-field test. Built once per class, like the dataclass's own methods."""
+    env: dict[str, Any] = {"_float_items_ok": _float_items_ok, "isfinite": math.isfinite}
+    terms: list[str] = []
+    for i, f in enumerate(fields):
+        tp = hints[f.name]
+        meta = _bounded(dict(f.metadata), tp)
+        lo, hi = meta.get("minimum"), meta.get("maximum")
+        v = f"v[{i}]"
+        if tp is int:
+            env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
+            terms.append(f"(type({v}) is int and lo{i} <= {v} <= hi{i})")
+        elif tp is float and lo is not None and hi is not None:
+            env[f"lo{i}"], env[f"hi{i}"] = float(lo), float(hi)
+            terms.append(f"(type({v}) is float and lo{i} <= {v} <= hi{i})")
+        elif tp is str and "choices" not in meta:
+            terms.append(f"type({v}) is str")
+        elif tp is bool:
+            terms.append(f"type({v}) is bool")
+        elif typing.get_origin(tp) is tuple and typing.get_args(tp)[0] is float:
+            env[f"lo{i}"], env[f"hi{i}"] = lo, hi
+            terms.append(f"_float_items_ok({v}, lo{i}, hi{i})")
+        else:
+            env[f"q{i}"] = per_field[i]
+            terms.append(f"q{i}({v})")
+    src = "def quick(v):\n    return (" + "\n            and ".join(terms or ["True"]) + ")\n"
+    exec(compile(src, f"<quick test of {getattr(fields[0], 'name', '?') if fields else '?'}>", "exec"), env)
+    fn: typing.Callable[[tuple[Any, ...]], bool] = env["quick"]
+    return fn
+
+
 def _checkers(cls: type[Any]) -> tuple[tuple[str, Checker], ...]:
     return _plan(cls).checkers
 
@@ -230,11 +279,9 @@ def validate(msg: Any) -> None:
 def _validate_values(plan: "_Plan", msg: Any, values: tuple[Any, ...]) -> None:
     """``validate`` on the field values already read: the quick test accepts the common valid
     message; anything it doubts goes through the explicit checkers, which name the bad field."""
-    for quick, value in zip(plan.quick, values):
-        if not quick(value):
-            for name, check in plan.checkers:
-                check(name, getattr(msg, name))
-            break
+    if not plan.quick_all(values):
+        for name, check in plan.checkers:
+            check(name, getattr(msg, name))
     post = getattr(msg, "check", None)
     if post is not None:
         post()
@@ -374,6 +421,8 @@ class _Plan:
     quick: tuple[Quick, ...]
     #: the keys of the wire map: "schema", "schema_version", then the fields
     wire_keys: tuple[str, ...]
+    #: every field's quick test at once, on the tuple of field values (``_class_quick``)
+    quick_all: typing.Callable[[tuple[Any, ...]], bool]
 
 
 _PLANS: dict[type[Any], _Plan] = {}   # a cache, filled on first use of each class
@@ -391,7 +440,7 @@ def _plan(cls: type[Any]) -> _Plan:
         plan = _PLANS[cls] = _Plan(hints, names, checkers, len(names) + 2,
                                    frozenset((*names, "schema", "schema_version")),
                                    callable(getattr(cls, "check", None)), direct, _values_getter(names), quick,
-                                   ("schema", "schema_version", *names))
+                                   ("schema", "schema_version", *names), _class_quick(hints, fields, quick))
     return plan
 
 
