@@ -22,8 +22,21 @@ from mcap.writer import CompressionType, Writer
 from thermalsim.protocols.codec import json_schema
 
 NS_PER_S = 1_000_000_000
+_MESSAGE_INDEX_OPCODE = 0x07
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # MCAP Message record: opcode 0x05, length, channel, sequence, times
 _MESSAGE_OPCODE = 0x05
+
+
+class _PackedMessageIndex(MessageIndex):
+    """A chunk's message index written with one ``struct`` call: the same bytes as
+    ``MessageIndex.write`` (opcode, length, channel id, entries' byte length, then each
+    (log_time, offset) as two little-endian uint64), which calls ``write8`` twice per entry."""
+
+    def write(self, stream: Any) -> None:
+        entries = self.records
+        n = len(entries)
+        flat = [value for entry in entries for value in entry]
+        stream.write(struct.pack(f"<BQHI{2 * n}Q", _MESSAGE_INDEX_OPCODE, 6 + 16 * n, self.channel_id, 16 * n, *flat))
 
 
 class McapRecorder:
@@ -111,7 +124,7 @@ class McapRecorder:
             chunk.message_end_time = max(chunk.message_end_time, t_ns)
             index = chunk.message_indices.get(cid)
             if not index:
-                index = chunk.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+                index = chunk.message_indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
             out = chunk.record_writer._buffer
             index.records.append((t_ns, out.tell()))
             chunk.num_messages += 1
