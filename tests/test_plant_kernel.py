@@ -72,3 +72,16 @@ def test_clip_command_reports_every_clip():
     assert any("supply_temp_c" in n for n in notes) and any("recirc" in n for n in notes)
     assert any("flow" in n for n in notes) and any("equal split" in n for n in notes)
     assert clip_command(b, 20.0, 0.5, np.full(5, 0.2))[3] == []
+
+
+def test_the_kernels_mean_is_numpys_bit_for_bit() -> None:
+    """plant._mean (the return-air mean, twice a tick) must equal np.mean exactly, for any
+    number of rooms: recordings are compared byte for byte."""
+    from thermalsim.physics.plant import _mean
+
+    rng = np.random.default_rng(11)
+    for n in range(1, 40):
+        for scale in (1e-3, 1.0, 1e3):
+            x = rng.normal(20.0, 5.0, size=n) * scale
+            assert _mean(x) == float(np.mean(x))
+            assert float(np.add.reduce(x)) == float(np.sum(x))

@@ -61,10 +61,16 @@ class Measurements:
     t_return_c: float               # return-air temperature (mean room-air temperature) [degC]
 
 
+def _mean(x: np.ndarray) -> float:
+    """``np.mean`` of a 1-D float array - the same sum (``np.add.reduce``) and division by the
+    count, bit for bit - without its per-call dispatch (a tick calls it twice)."""
+    return float(np.add.reduce(x) / x.size)
+
+
 def measure(state: RoomState) -> Measurements:
     """The sensor readings of a state. Return air is the mean room-air temperature (paper §2:
     T_return = mean unoccupied-region temperature, as in Eq. 8's mixing)."""
-    return Measurements(t_room_c=state.t_un_c, t_desk_c=state.t_oc_c, t_return_c=float(np.mean(state.t_un_c)))
+    return Measurements(t_room_c=state.t_un_c, t_desk_c=state.t_oc_c, t_return_c=_mean(state.t_un_c))
 
 
 def plant_tick(state: RoomState, inputs: PlantInputs, *, model: str, tau_s: float, room_params: PhysicalParams,
@@ -89,8 +95,8 @@ def plant_tick(state: RoomState, inputs: PlantInputs, *, model: str, tau_s: floa
                                     form=form)
     else:
         raise ValueError(f"unknown plant model {model!r}; known: {PLANT_MODEL_NAMES}")
-    total_flow = float(np.sum(flows))
-    t_return = float(np.mean(state.t_un_c))
+    total_flow = float(np.add.reduce(flows))       # np.sum of the 1-D flows
+    t_return = _mean(state.t_un_c)
     t_mx = float(mixed_air_temperature(t_return, inputs.t_out_c, inputs.recirc_fraction))
     power = ahu_power(total_flow_m3_s=total_flow, supply_temp_c=u, t_mixed_c=t_mx, heater_duty_sum=inputs.heater_duty,
                       params=ahu_params, q_he_kw=room_params.q_he_kw)
