@@ -22,6 +22,13 @@ from thermalsim.scenario import TICK_S, TICKS_PER_DAY
 log = logging.getLogger(__name__)
 
 
+def _ints(bits: Any) -> list[int]:
+    """A 0/1 string as Python ints (``tolist`` of an integer array: what ``int(x)`` per element gives)."""
+    if bits.dtype.kind not in "iu":
+        raise TypeError(f"occupancy bits must be an integer array, got {bits.dtype}")
+    return bits.tolist()
+
+
 class OccupancyCore(ServiceCore):
     """A source: no inputs; the coordinator's grant alone paces it."""
 
@@ -62,7 +69,7 @@ class OccupancyCore(ServiceCore):
         sl = slice(day * TICKS_PER_DAY, (day + 1) * TICKS_PER_DAY)
         return OccupancyDayPlan(
             **hdr, day=day, room_ids=self.rooms,
-            predicted=tuple(tuple(int(x) for x in self.assignment.predicted[r][sl]) for r in self.rooms),
+            predicted=tuple(tuple(_ints(self.assignment.predicted[r][sl])) for r in self.rooms),
             actual_source=tuple(f"{picks[r].actual_source} {picks[r].actual_date}" for r in self.rooms),
             predicted_source=tuple(picks[r].predicted_source for r in self.rooms),
             target_error_pct=float(self.sc.occupancy_error_pct),
@@ -80,7 +87,7 @@ class OccupancyCore(ServiceCore):
             fc = self.injector.forecast_at(tick, self.horizon)
             out.append(("occupancy/forecast", OccupancyForecast(
                 **hdr, step_s=self.period * TICK_S, room_ids=self.rooms,
-                occupied=tuple(tuple(int(x) for x in fc[r]) for r in self.rooms),
+                occupied=tuple(tuple(_ints(fc[r])) for r in self.rooms),
                 error_pct=float(self.sc.occupancy_error_pct),
                 pattern=-1 if self.sc.occupancy_error_pct == 0 else int(self.sc.occupancy_pattern))))
         return out
