@@ -40,6 +40,11 @@ class RunInfo:
     spot_enabled: bool
 
 
+#: the message types whose values the stream keeps
+_KEPT = frozenset({"thermalsim.RoomStates", "thermalsim.OccupancyActual", "thermalsim.SpotCommand",
+                   "thermalsim.AhuCommand", "thermalsim.AhuState"})
+
+
 @dataclass
 class _Tick:
     t_oc: Any = None
@@ -86,22 +91,26 @@ class StreamingKpis:
         if k < 0 or k >= self.info.n_ticks or k < self._next:
             return
         self.n_messages += 1
+        if name not in _KEPT:
+            return
+        t = self._ticks.get(k)
+        if t is None:
+            t = self._ticks[k] = _Tick()
         if name == "thermalsim.RoomStates":
-            t = self._ticks.setdefault(k, _Tick())
             t.t_oc, t.t_un = msg.t_oc_c, msg.t_un_c
         elif name == "thermalsim.OccupancyActual":
-            self._ticks.setdefault(k, _Tick()).occupied = msg.occupied
+            t.occupied = msg.occupied
         elif name == "thermalsim.SpotCommand":
-            self._ticks.setdefault(k, _Tick()).spot[msg.room_id] = msg
+            t.spot[msg.room_id] = msg
         elif name == "thermalsim.AhuCommand":
-            self._ticks.setdefault(k, _Tick()).command = (k, msg.status, msg.comfort_slack_k)
+            t.command = (k, msg.status, msg.comfort_slack_k)
             return
         elif name == "thermalsim.AhuState":
-            self._ticks.setdefault(k, _Tick()).ahu = msg
+            t.ahu = msg
             self.last_ahu_tick = max(self.last_ahu_tick, k)
-        else:
-            return
-        self._hand_over(final=False)
+        if k == self._ready:
+            # only a message of the first incomplete tick can complete it (and let a batch go)
+            self._hand_over(final=False)
 
     def _complete(self, t: _Tick | None) -> bool:
         if t is None or t.t_oc is None or t.occupied is None or t.ahu is None:
