@@ -60,7 +60,12 @@ if mode == "in-process":
             p = plan_mod.build_plan(sc)
             return [p.make_core(n, sc, sc.run_id, out / "cores.mcap" if p.spec(n).records_all else None) for n in names]
         return [plan_mod.make_core(n, sc, sc.run_id, out / "cores.mcap") for n in names]
+    import importlib
+    # a campaign worker reuses pools across runs; a single run (this figure) builds its own
+    memo = getattr(importlib.import_module("thermalsim.occupancy.setup"), "PROCESS_POOL_MEMO", None)
     build_cores()                                   # warm the data caches once, as a first run would
+    if memo is not None:
+        memo.clear()
     c0, w0 = cpu(), time.perf_counter()
     cores = build_cores()
     c1, w1 = cpu(), time.perf_counter()
@@ -68,6 +73,8 @@ if mode == "in-process":
         rec = getattr(core, "recorder", None)
         if rec is not None:
             rec.finish("aborted")
+    if memo is not None:
+        memo.clear()
     run_inprocess(sc, out / "run.mcap", progress=False)
     c2, w2 = cpu(), time.perf_counter()
     result.update(startup_s=w1 - w0, loop_s=(w2 - w1) - (w1 - w0), cpu_s=c2 - c1,

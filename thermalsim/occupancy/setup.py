@@ -242,6 +242,10 @@ class PoolMemo:
         self.hits = 0
         self.misses = 0
 
+    def clear(self) -> None:
+        """Forget every pool (the next run builds its own again)."""
+        self._pools.clear()
+
     def get(self, sc: Scenario, build: Callable[[], ScenarioPool], extra: tuple[object, ...] = ()) -> ScenarioPool:
         """The pool of ``pool_key(sc) + extra`` (``extra``: e.g. the error-matrix cache folder
         the build writes to), built with ``build`` if this process has none."""
