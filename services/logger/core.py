@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import logging
+import operator
 import platform
 from importlib import metadata as im
 from pathlib import Path
@@ -26,6 +27,7 @@ from thermalsim.runtime.stepper import Record
 from thermalsim.scenario import TICK_S
 
 log = logging.getLogger(__name__)
+_by_topic = operator.itemgetter(0)
 
 
 def software_versions() -> dict[str, str]:
@@ -68,12 +70,18 @@ class LoggerCore(RecorderCore):
         })
         self.written_through = -1
         self.result_path: Path | None = None
+        self._keys: dict[str, str] = {}          # topic suffix -> full key expression
 
     def write_records(self, records: list[Record]) -> None:
         """Write one tick's records, sorted by topic (a stable sort keeps each topic's order)."""
-        root = self.root
-        self.recorder.write_many((f"{root}/{suffix}", cls, raw, t_s)
-                                 for suffix, cls, raw, t_s in sorted(records, key=lambda e: e[0]))
+        keys = self._keys
+        rows = []
+        for suffix, cls, raw, t_s in sorted(records, key=_by_topic):
+            key = keys.get(suffix)
+            if key is None:
+                key = keys[suffix] = f"{self.root}/{suffix}"
+            rows.append((key, cls, raw, t_s))
+        self.recorder.write_many(rows)
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         self.write_records(inputs.records)

@@ -104,28 +104,34 @@ class McapRecorder:
             return
         pack = _MESSAGE_HEADER.pack
         counts = stats.channel_message_counts
+        channels, seqs = self._channels, self._seq
+        indices = chunk.message_indices          # cleared by a chunk's reset(), never replaced
+        out = chunk.record_writer._buffer        # replaced when a chunk ends: re-read after one may have
         for topic, msg_type, payload, sim_time_s in records:
-            cid = self._channel(topic, msg_type)
-            chunk = getattr(w, "_Writer__chunk_builder")  # a finalised chunk is reset(), not swapped: re-read
-            seq = self._seq.get(cid, 0)
-            self._seq[cid] = seq + 1
+            cid = channels.get(topic)
+            if cid is None:
+                cid = self._channel(topic, msg_type)
+                out = chunk.record_writer._buffer    # registering may have ended the chunk
+            seq = seqs.get(cid, 0)
+            seqs[cid] = seq + 1
             t_ns = int(round(sim_time_s * NS_PER_S))
             if stats.message_count == 0:
                 stats.message_start_time = t_ns
-            else:
-                stats.message_start_time = min(t_ns, stats.message_start_time)
-            stats.message_end_time = max(t_ns, stats.message_end_time)
+            elif t_ns < stats.message_start_time:
+                stats.message_start_time = t_ns
+            if t_ns > stats.message_end_time:
+                stats.message_end_time = t_ns
             counts[cid] += 1
             stats.message_count += 1
             if chunk.num_messages == 0:
                 chunk.message_start_time = t_ns
-            else:
-                chunk.message_start_time = min(chunk.message_start_time, t_ns)
-            chunk.message_end_time = max(chunk.message_end_time, t_ns)
-            index = chunk.message_indices.get(cid)
+            elif t_ns < chunk.message_start_time:
+                chunk.message_start_time = t_ns
+            if t_ns > chunk.message_end_time:
+                chunk.message_end_time = t_ns
+            index = indices.get(cid)
             if not index:
-                index = chunk.message_indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
-            out = chunk.record_writer._buffer
+                index = indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
             index.records.append((t_ns, out.tell()))
             chunk.num_messages += 1
             out.write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
@@ -133,6 +139,7 @@ class McapRecorder:
             self.n_messages += 1
             if out.tell() > chunk_size:
                 finalize()
+                out = chunk.record_writer._buffer
 
     def tick_done(self, tick: int) -> None:
         if tick - self._last_flush_tick >= self.flush_every_ticks:
