@@ -161,7 +161,7 @@ def _compile(schema: str, tp: Any, meta: dict[str, Any]) -> Checker:
 Quick = typing.Callable[[Any], bool]
 
 
-_ONLY = {kind: frozenset((kind,)) for kind in (int, float, str, bool)}
+_ONLY: dict[type, frozenset[type]] = {kind: frozenset((kind,)) for kind in (int, float, str, bool)}
 
 
 def _all_of_type(values: tuple[Any, ...], kind: type) -> bool:
@@ -240,6 +240,7 @@ def _class_quick(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ..
         lo, hi = meta.get("minimum"), meta.get("maximum")
         v = f"v[{i}]"
         if tp is int:
+            assert lo is not None and hi is not None     # every integer field has both bounds (_bounded)
             env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
             terms.append(f"(type({v}) is int and lo{i} <= {v} <= hi{i})")
         elif tp is float and lo is not None and hi is not None:

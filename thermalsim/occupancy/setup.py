@@ -44,6 +44,8 @@ from thermalsim.occupancy.strings import SAMPLES_PER_DAY, TICK_S, OccupancyDay, 
 from thermalsim.timeparse import format_period, parse_timezone
 
 if TYPE_CHECKING:  # pragma: no cover
+    from importlib.resources.abc import Traversable
+
     from thermalsim.scenario import Scenario
 
 __all__ = [
@@ -203,7 +205,7 @@ def _source_digest(sc: Scenario) -> str:
     h = hashlib.sha256()
     if sc.occupancy_source == "bundled":
         stack = [data_path()]
-        files = []
+        files: list[Traversable] = []
         while stack:
             node = stack.pop()
             for child in node.iterdir():
