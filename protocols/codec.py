@@ -227,7 +227,7 @@ def _float_items_ok(v: Any, lo: float | None, hi: float | None) -> bool:
             and (hi is None or max(v) <= hi))
 
 
-def _class_quick(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...],
+def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...],
                  per_field: tuple[Quick, ...]) -> typing.Callable[[tuple[Any, ...]], bool]:
     """All of a class's ``_quick`` tests as one generated function of the field values: the
     scalar tests inlined (no call per field), a tuple of floats in one helper call, anything
@@ -257,7 +257,7 @@ def _class_quick(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ..
             env[f"q{i}"] = per_field[i]
             terms.append(f"q{i}({v})")
     src = "def quick(v):\n    return (" + "\n            and ".join(terms or ["True"]) + ")\n"
-    exec(compile(src, f"<quick test of {getattr(fields[0], 'name', '?') if fields else '?'}>", "exec"), env)
+    exec(compile(src, f"<quick test of {schema}>", "exec"), env)
     fn: typing.Callable[[tuple[Any, ...]], bool] = env["quick"]
     return fn
 
@@ -438,10 +438,11 @@ def _plan(cls: type[Any]) -> _Plan:
         checkers = tuple((f.name, _compile(cls.SCHEMA_NAME, hints[f.name], dict(f.metadata))) for f in fields)
         direct = not hasattr(cls, "__post_init__") and "__slots__" not in cls.__dict__ and all(f.init for f in fields)
         quick = tuple(_quick(hints[f.name], _bounded(dict(f.metadata), hints[f.name])) for f in fields)
+        quick_all = _class_quick(cls.SCHEMA_NAME, hints, fields, quick)
         plan = _PLANS[cls] = _Plan(hints, names, checkers, len(names) + 2,
                                    frozenset((*names, "schema", "schema_version")),
                                    callable(getattr(cls, "check", None)), direct, _values_getter(names), quick,
-                                   ("schema", "schema_version", *names), _class_quick(hints, fields, quick))
+                                   ("schema", "schema_version", *names), quick_all)
     return plan
 
 
