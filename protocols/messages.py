@@ -19,7 +19,7 @@ __all__ = [
 ]
 
 #: Bumped on any incompatible change of any message; services refuse to join a run of another.
-PROTOCOL_VERSION = "2"
+PROTOCOL_VERSION = "3"
 
 
 def F(unit: str = "", minimum: float | None = None, maximum: float | None = None, description: str = "",
@@ -89,12 +89,14 @@ class ServiceReady(Header):
 @register
 @dataclass(frozen=True)
 class Progress(Header):
-    """A service has completed every tick up to and including ``tick`` (flow control and stall
-    diagnosis; not recorded). ``waiting_for`` lists the inputs of the next tick still missing
-    when the service reports because it is blocked (empty in the periodic reports)."""
+    """A service has completed every tick below ``next_tick`` (flow control and stall
+    diagnosis; not recorded; ``tick`` is ``max(next_tick - 1, 0)``). ``waiting_for`` lists the
+    inputs of ``next_tick`` still missing when the service reports because it is blocked
+    (empty in the periodic reports and when it waits for the coordinator's grant)."""
 
     SCHEMA_NAME = "thermalsim.Progress"
-    SCHEMA_VERSION = 1
+    SCHEMA_VERSION = 2
+    next_tick: int = F("tick", 0, None, "first tick not yet completed (0: none completed)")
     waiting_for: str = F(description="topic suffixes of missing next-tick inputs, comma-separated ('' if none)")
     blocked_s: float = F("s", 0.0, None, "wall-clock seconds blocked on them (diagnostics only)")
 

@@ -19,7 +19,7 @@ from typing import Any, Callable, Iterator
 import msgpack
 
 from thermalsim.protocols import AhuCommand, OccupancyDayPlan, RoomStates, RunControl, WeatherActual, encode
-from thermalsim.runtime.security import Credential, client_config, to_zenoh
+from thermalsim.runtime.security import Credential, client_config, read_credential, to_zenoh
 
 TICK_S = 30
 DECISION_TICKS = 20          # the controller decides every 10 min
@@ -90,6 +90,24 @@ def open_rogue(endpoint: str, root: str, credential: Credential | None = None, *
     except zenoh.ZError as exc:
         raise Refused(str(exc).splitlines()[0]) from None
     return RogueClient(session, root)
+
+
+def stolen_credential(out_dir: Path, run_id: str, service: str, timeout_s: float = 60.0) -> Credential:
+    """A service's credential read from the run's secrets folder, as any process of the same
+    user can (the threat model's stated limit, docs/security.md)."""
+    path = Path(out_dir) / f"{run_id}.secrets" / f"{service}.json"
+    deadline = time.monotonic() + timeout_s
+    while not path.exists():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{path} never appeared")
+        time.sleep(0.02)
+    time.sleep(0.05)                # written whole (0600, fsync) but give the writer a moment
+    return read_credential(path)
+
+
+def ca_of(out_dir: Path, run_id: str) -> Path | None:
+    ca = Path(out_dir) / f"{run_id}.secrets" / "tls" / "ca.pem"
+    return ca if ca.exists() else None
 
 
 # -- the attacks ----------------------------------------------------------------------------------

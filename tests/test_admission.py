@@ -64,12 +64,21 @@ def test_identical_duplicate_is_counted_as_such() -> None:
     assert v.reason is Reason.DUPLICATE and "identical" in v.detail
 
 
-@pytest.mark.parametrize("tick", [-1, 11, 10**9])
-def test_ticks_outside_the_window_are_rejected(tick: int) -> None:
+@pytest.mark.parametrize("tick", [11, 10**9])
+def test_ticks_beyond_the_window_are_rejected(tick: int) -> None:
     a = admission(0, 10)
     m = dataclasses.replace(msg(SpotCommand, source="spot-room1"), tick=tick)
     v = a.admit("spot/room1/command", m)
-    assert v.reason is Reason.OUT_OF_WINDOW
+    assert v.reason is Reason.OUT_OF_WINDOW and a.rejected() == 1
+
+
+def test_ticks_below_the_window_are_stale_not_rejections_and_events_are_never_stale() -> None:
+    a = admission(5, 10)
+    v = a.admit("spot/room1/command", msg(SpotCommand, tick=4, source="spot-room1"))
+    assert v.reason is Reason.STALE and a.stale == 1 and a.rejected() == 0
+    assert a.admit("svc/plant/error", msg(ErrorReport, tick=1, source="plant")).accepted
+    # the source rule still comes first
+    assert a.admit("spot/room1/command", msg(SpotCommand, tick=4, source="x")).reason is Reason.WRONG_SOURCE
 
 
 def test_the_window_moves_and_memory_stays_bounded() -> None:
@@ -78,8 +87,8 @@ def test_the_window_moves_and_memory_stays_bounded() -> None:
         a.set_window(max(0, k - 2), k + 2)
         assert a.admit("plant/rooms", msg(RoomStates, tick=k, source="plant")).accepted
     assert len(a._seen) <= 5
-    # an old tick is out of the window, not a fresh key
-    assert a.admit("plant/rooms", msg(RoomStates, tick=3, source="plant")).reason is Reason.OUT_OF_WINDOW
+    # an old tick is below the window (stale), not a fresh key
+    assert a.admit("plant/rooms", msg(RoomStates, tick=3, source="plant")).reason is Reason.STALE
     with pytest.raises(ValueError):
         a.set_window(5, 4)
 

@@ -132,9 +132,10 @@ def test_kill_9_is_reported_within_2_s_and_everything_stops(make_scenario, tmp_p
 
 
 def test_malformed_messages_are_rejected_and_the_run_continues(make_scenario, tmp_path):
-    import zenoh
-
-    from thermalsim.runtime.bus import zenoh_config
+    """Malformed messages on the owners' own keys (sent with credentials stolen from the run's
+    secrets folder: the router lets only the owner put there) are refused by every receiver,
+    reported, and change nothing; a put on a key nobody owns never arrives."""
+    from rogue import open_rogue, stolen_credential
 
     path = make_scenario("garbage", hours=2.0, controller="reactive")
     sc = load_scenario(path)
@@ -149,16 +150,23 @@ def test_malformed_messages_are_rejected_and_the_run_continues(make_scenario, tm
         while not partial.exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(0.3)
-        with zenoh.open(zenoh_config("client", f"tcp/127.0.0.1:{port}")) as s:
+        out = tmp_path / "multi"
+        rogues = {n: open_rogue(f"tcp/127.0.0.1:{port}", root, stolen_credential(out, sc.run_id, n))
+                  for n in ("plant", "controller", "spot-room1")}
+        try:
             time.sleep(0.3)
-            s.put(f"{root}/plant/rooms", b"\xc1 not msgpack")
-            s.put(f"{root}/control/ahu", msgpack.packb({"schema": "thermalsim.AhuCommand", "schema_version": 1}))
+            rogues["plant"].put("plant/rooms", b"\xc1 not msgpack")
+            rogues["controller"].put("control/ahu", msgpack.packb({"schema": "thermalsim.AhuCommand",
+                                                                   "schema_version": 1}))
             bad_spot = {"schema": "thermalsim.SpotCommand", "schema_version": 1, "run_id": sc.run_id, "tick": 5,
                         "sim_time_s": 150, "source": "spot-room1", "room_id": "room1", "fan_speed_m_s": float("nan"),
                         "heater_duty": 0.0, "mode": "off"}
-            s.put(f"{root}/spot/room1/command", msgpack.packb(bad_spot))
-            s.put(f"{root}/plant/nonsense", b"\x80")
+            rogues["spot-room1"].put("spot/room1/command", msgpack.packb(bad_spot))
+            rogues["plant"].put("plant/nonsense", b"\x80")        # nobody owns it: the router drops it
             time.sleep(0.3)
+        finally:
+            for r in rogues.values():
+                r.close()
         injected.set()
 
     t = threading.Thread(target=inject, daemon=True)
@@ -173,7 +181,7 @@ def test_malformed_messages_are_rejected_and_the_run_continues(make_scenario, tm
     assert "not valid msgpack" in reasons
     assert "required field is missing" in reasons
     assert "must be finite" in reasons
-    assert "no message type for topic" in reasons
+    assert "plant/nonsense" not in reasons and "unknown-topic" not in reasons
     sources = {m.topic.split("/")[3] for m in read_recording(res.mcap_path)[0] if m.topic.endswith("/error")}
     assert {"logger", "plant", "controller"} <= sources
     # every data message is exactly what the clean run produced: nothing was corrupted

@@ -16,6 +16,7 @@ from typing import Any, Mapping
 from thermalsim.building import Building, ConfigError, load_building, toml_value as _val
 from thermalsim.control.registry import SPECS, controller_spec
 from thermalsim.physics.comfort import SEASON_BANDS_C, ComfortBand
+from thermalsim.runtime.security import Endpoint
 from thermalsim.timeparse import TimestampError, parse_timezone
 from thermalsim.weather.hourly import BUNDLED_WEATHER
 
@@ -33,6 +34,22 @@ N_PATTERNS = 15
 #: hold time of the bundled occupancy strings [min] (thermalsim.occupancy.pool.DEFAULT_HOLD_TIME_S)
 BUNDLED_HOLD_TIME_MIN = 20.0
 BUNDLED_WEATHER_NAMES = tuple(BUNDLED_WEATHER)
+
+
+@dataclass(frozen=True)
+class BusOptions:
+    """How a multi-process run's bus is set up (``[bus]``; docs/security.md). Changes when and
+    where messages travel, never a value: a run's recording and metrics do not depend on it.
+
+    ``listen_host``: where the coordinator's router listens; anything but loopback needs
+    ``tls``. ``progress_grace_s``: a service that has had every input of its next tick for
+    longer than this plus its longest declared step (the MPC's wall-clock safety net, twice)
+    is named as stalled and the run is aborted [s].
+    """
+
+    tls: bool = False
+    listen_host: str = "127.0.0.1"
+    progress_grace_s: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -75,6 +92,7 @@ class Scenario:
     occupancy_timezone: str | None = None           # the building's time zone for offset timestamps
     occupancy_weekdays_only: bool = True
     occupancy_holidays: tuple[dt.date, ...] = ()
+    bus: BusOptions = field(default_factory=BusOptions)
 
     @property
     def rooms(self) -> tuple[str, ...]:
@@ -142,7 +160,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "<syntax>", str(exc)) from None
     _known(doc, {"run", "building", "plant", "weather", "occupancy", "controller", "spot", "output", "comfort",
-                 "services"}, path, "<top>")
+                 "services", "bus"}, path, "<top>")
     run = _t(doc, "run", path)
     _known(run, {"name", "start_date", "days", "seed", "season", "warmup_days", "duration_h"}, path, "run")
     name = _val(run, "name", str, path, "run.name")
@@ -320,6 +338,7 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     out = _t(doc, "output", path)
     _known(out, {"dir"}, path, "output")
     out_dir = _val(out, "dir", str, path, "output.dir", "runs")
+    bus = _bus_options(_t(doc, "bus", path), path)
 
     return Scenario(
         path=path, text=text, name=name, start_date=start, days=days, seed=seed, season=season,
@@ -333,8 +352,24 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
         occupancy_pool=pool_kind, occupancy_replace=replace, occupancy_pool_seed=pool_seed,
         occupancy_generator=generator, occupancy_hold_time_min=hold_min, occupancy_max_gap_s=max_gap,
         occupancy_timezone=tz_text, occupancy_weekdays_only=weekdays_only,
-        occupancy_holidays=tuple(holidays_raw),
+        occupancy_holidays=tuple(holidays_raw), bus=bus,
     )
+
+
+def _bus_options(bt: Mapping[str, Any], path: str) -> BusOptions:
+    """``[bus]``: TLS, the router's listen host, the progress grace (docs/scenario-format.md)."""
+    _known(bt, {"tls", "listen_host", "progress_grace_s"}, path, "bus")
+    tls = _val(bt, "tls", bool, path, "bus.tls", False)
+    host = _val(bt, "listen_host", str, path, "bus.listen_host", "127.0.0.1")
+    if not host or any(c in host for c in "/ []"):
+        raise ConfigError(path, "bus.listen_host", f"must be a host name or an IP address, got {host!r}")
+    if not tls and not Endpoint("tcp", host, 1).loopback:
+        raise ConfigError(path, "bus.listen_host", f"{host} is not loopback: a router listening beyond this "
+                                                   "machine must use TLS (set bus.tls = true; docs/security.md)")
+    grace = _val(bt, "progress_grace_s", float, path, "bus.progress_grace_s", 30.0)
+    if not 0.5 <= grace <= 86400.0:
+        raise ConfigError(path, "bus.progress_grace_s", f"must be in 0.5..86400 s, got {grace}")
+    return BusOptions(tls=tls, listen_host=host, progress_grace_s=grace)
 
 
 def load_scenario(path: str | Path) -> Scenario:

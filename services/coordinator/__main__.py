@@ -1,4 +1,10 @@
-"""``python -m thermalsim.services.coordinator``: the run's clock and Zenoh router."""
+"""``python -m thermalsim.services.coordinator``: the run's clock and Zenoh router.
+
+The router accepts only the run's services, each authenticated with the password the launcher
+issued (``--dictionary``: the router's ``user:password`` file; ``--credentials``: its own), and
+lets each put and subscribe only where its declaration says (docs/security.md). With
+``--tls-dir`` it listens on TLS with the run's certificate (``ca.pem``, ``router.pem``,
+``router-key.pem``)."""
 from __future__ import annotations
 
 import argparse
@@ -7,13 +13,20 @@ import logging
 import resource
 import signal
 import sys
+from pathlib import Path
 
 from thermalsim.building import ConfigError
 from thermalsim.exitcodes import ExitCode
-from thermalsim.runtime.bus import ZenohBus
+from thermalsim.outputs import OutputError, write_text
+from thermalsim.runtime.access import run_router_config, wire_limits
+from thermalsim.runtime.bus import SessionRefused, ZenohBus
+from thermalsim.runtime.certificates import tls_files_in
 from thermalsim.runtime.plan import build_plan
+from thermalsim.runtime.security import SecurityConfigError, read_credential
 from thermalsim.scenario import load_scenario
 from thermalsim.services.coordinator.core import Coordinator
+
+log = logging.getLogger("thermalsim.coordinator")
 
 
 def _raise(signum: int, _frame: object) -> None:
@@ -25,11 +38,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", required=True)
     p.add_argument("--run-id", required=True)
     p.add_argument("--endpoint", required=True, help="endpoint to listen on, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--credentials", required=True, help="the router's own credential file (JSON, mode 0600)")
+    p.add_argument("--dictionary", required=True, help="the run's user:password file (mode 0600)")
+    p.add_argument("--tls-dir", help="listen on TLS with ca.pem, router.pem and router-key.pem from this folder")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--result-json", help="write the run status here")
     p.add_argument("--log-level", default="INFO")
     p.add_argument("--stall-timeout", type=float, default=600.0,
-                   help="abort when no service completes a tick for this long [s]")
+                   help="abort when no service completes a tick for this long [s] (a backstop: a service "
+                        "past its progress deadline is named sooner)")
+    p.add_argument("--progress-grace", type=float, default=None,
+                   help="override the scenario's bus.progress_grace_s [s]")
     args = p.parse_args(argv)
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
                         format="%(asctime)s coordinator %(levelname)s %(message)s")
@@ -37,22 +56,31 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sc = load_scenario(args.scenario)
         plan = build_plan(sc, args.run_id)
-    except (ConfigError, ValueError) as exc:
+        limits = wire_limits(sc)
+        tls = tls_files_in(args.tls_dir) if args.tls_dir else None
+        config = run_router_config(plan.graph, args.run_id, args.endpoint, router=read_credential(args.credentials),
+                                   dictionary_file=Path(args.dictionary), limits=limits, tls=tls)
+    except (ConfigError, SecurityConfigError, ValueError, FileNotFoundError) as exc:
         print(f"coordinator: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
     try:
-        with ZenohBus("router", args.endpoint) as bus:
-            result = Coordinator(sc, args.run_id, bus, plan, progress=not args.no_progress,
-                                 stall_timeout_s=args.stall_timeout).run()
+        with ZenohBus(config) as bus:
+            result = Coordinator(sc, args.run_id, bus, plan, limits, progress=not args.no_progress,
+                                 stall_timeout_s=args.stall_timeout, progress_grace_s=args.progress_grace).run()
+    except SessionRefused as exc:
+        print(f"coordinator: cannot listen on {args.endpoint}: {exc}", file=sys.stderr)
+        return int(ExitCode.FAULT)
     except KeyboardInterrupt as exc:
-        logging.getLogger("thermalsim.coordinator").warning("interrupted (%s)", exc)
+        log.warning("interrupted (%s)", exc)
         return int(ExitCode.INTERRUPTED)
     ru = resource.getrusage(resource.RUSAGE_SELF)
-    logging.getLogger("thermalsim.coordinator").info("CPU %.2f s user + %.2f s system (router included)",
-                                                     ru.ru_utime, ru.ru_stime)
+    log.info("CPU %.2f s user + %.2f s system (router included)", ru.ru_utime, ru.ru_stime)
     if args.result_json:
-        with open(args.result_json, "w") as fh:
-            json.dump({**result.__dict__, "cpu_s": ru.ru_utime + ru.ru_stime}, fh)
+        try:
+            write_text(args.result_json, json.dumps({**result.__dict__, "cpu_s": ru.ru_utime + ru.ru_stime}))
+        except OutputError as exc:
+            print(f"coordinator: {exc}", file=sys.stderr)
+            return int(ExitCode.OUTPUT_ERROR)
     if result.status != "complete":
         print(f"coordinator: run aborted: {result.reason}", file=sys.stderr)
         return int(ExitCode.FAULT)

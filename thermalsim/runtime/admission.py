@@ -7,9 +7,16 @@ with the topic suffix it arrived on; the verdict is *accept* or a rejection with
 * ``wrong-run``      ``run_id`` is not this run's;
 * ``unknown-topic``  no service owns the topic (it is in no declaration);
 * ``wrong-source``   ``source`` is not the topic's owner;
-* ``out-of-window``  the tick is outside the window this receiver accepts now;
+* ``out-of-window``  the tick is beyond the window this receiver accepts now (no genuine
+  publisher can have computed it yet);
 * ``duplicate``      a message for this (topic, tick) was already accepted. The first one is
   kept; later copies are rejected and counted ("identical" or "conflicting").
+
+A message of a tick *below* the window is ``stale``: the receiver has stepped past that tick
+(a message on a topic it reads at other ticks only, or a late copy). It is dropped and counted
+apart (``stale``), not as a rejection: in a clean run most receivers see many (the controller
+reads ``plant/rooms`` every 10 min, but it arrives every tick). Event topics (``repeatable``)
+are never stale: a recorder writes a late event with its next tick.
 
 Why the first message on a topic is the genuine one: the ``source`` field is written by the
 sender, so an authenticated Zenoh session does not prove it. The router's access control
@@ -42,6 +49,7 @@ class Reason(str, enum.Enum):
     OUT_OF_WINDOW = "out-of-window"
     DUPLICATE = "duplicate"
     MALFORMED = "malformed"          # the codec's ProtocolError, counted here too
+    STALE = "stale"                  # below the window: dropped, counted apart (not a rejection)
 
 
 @dataclass(frozen=True)
@@ -63,10 +71,11 @@ def _label(text: Any) -> str:
 class Admission:
     """Admission rules of one receiver.
 
-    ``owner_of(topic_suffix)``: the service that owns a topic, or None (phase B derives it from
-    the service declarations). ``repeatable(topic_suffix)``: topics that may carry several
-    messages per tick (error reports); the duplicate rule skips them. The window is inclusive
-    and moves with ``set_window``; what falls below it is forgotten, so memory stays bounded.
+    ``owner_of(topic_suffix)``: the service that owns a topic, or None (from the service
+    declarations: ``RunGraph.owner_of``). ``repeatable(topic_suffix)``: topics that may carry
+    several messages per tick (error reports, diagnostics); the duplicate and stale rules skip
+    them. The window is inclusive and moves with ``set_window``; what falls below it is
+    forgotten, so memory stays bounded.
     """
 
     run_id: str
@@ -77,21 +86,33 @@ class Admission:
     #: distinct (source, topic, reason) counted one by one; beyond, source and topic are "(other)"
     max_keys: int = 256
     counts: Counter[tuple[str, str, str]] = field(default_factory=Counter)
-    _seen: dict[tuple[str, int], int] = field(default_factory=dict)
+    #: messages below the window (dropped, not rejections)
+    stale: int = 0
+    #: tick -> topic -> fingerprint of the accepted message (ticks of the window only)
+    _seen: dict[int, dict[str, int]] = field(default_factory=dict)
 
     def set_window(self, first_tick: int, last_tick: int) -> None:
         """Accept ticks first..last from now on; forget accepted keys below ``first_tick``."""
         if first_tick > last_tick:
             raise ValueError(f"empty tick window {first_tick}..{last_tick}")
-        if first_tick > self.first_tick:
-            self._seen = {k: v for k, v in self._seen.items() if k[1] >= first_tick}
+        if first_tick > self.first_tick and self._seen:
+            if first_tick - self.first_tick < len(self._seen):
+                for k in range(self.first_tick, first_tick):
+                    self._seen.pop(k, None)
+            else:
+                self._seen = {k: v for k, v in self._seen.items() if k >= first_tick}
         self.first_tick, self.last_tick = first_tick, last_tick
 
-    def admit(self, suffix: str, msg: Any) -> Verdict:
-        """Accept ``msg`` (arrived on ``suffix``) or say why not; every rejection is counted."""
-        verdict = self._judge(suffix, msg)
+    def admit(self, suffix: str, msg: Any, fingerprint: int | None = None) -> Verdict:
+        """Accept ``msg`` (arrived on ``suffix``) or say why not; every rejection is counted.
+        ``fingerprint``: tells an identical duplicate from a conflicting one (default
+        ``hash(msg)``; a receiver passes the hash of the bytes it received, which is cheaper)."""
+        verdict = self._judge(suffix, msg, fingerprint)
         if not verdict.accepted:
-            self.count(getattr(msg, "source", "?"), suffix, verdict.reason)   # type: ignore[arg-type]
+            if verdict.reason is Reason.STALE:
+                self.stale += 1
+            else:
+                self.count(getattr(msg, "source", "?"), suffix, verdict.reason)   # type: ignore[arg-type]
         return verdict
 
     def count(self, source: Any, suffix: str, reason: Reason) -> None:
@@ -104,7 +125,7 @@ class Admission:
     def rejected(self) -> int:
         return sum(self.counts.values())
 
-    def _judge(self, suffix: str, msg: Any) -> Verdict:
+    def _judge(self, suffix: str, msg: Any, fingerprint: int | None) -> Verdict:
         if msg.run_id != self.run_id:
             return Verdict(False, Reason.WRONG_RUN, f"run {_label(msg.run_id)!r}, not {self.run_id!r}")
         owner = self.owner_of(suffix)
@@ -113,18 +134,22 @@ class Admission:
         if msg.source != owner:
             return Verdict(False, Reason.WRONG_SOURCE, f"source {_label(msg.source)!r}; {suffix} belongs to {owner!r}")
         tick = msg.tick
-        if not self.first_tick <= tick <= self.last_tick:
+        if tick > self.last_tick:
             return Verdict(False, Reason.OUT_OF_WINDOW,
-                           f"tick {tick} outside the accepted {self.first_tick}..{self.last_tick}")
+                           f"tick {tick} is beyond the accepted {self.first_tick}..{self.last_tick}")
         if self.repeatable(suffix):
             return ACCEPT
-        key = (suffix, tick)
-        fingerprint = hash(msg)
-        first = self._seen.get(key)
+        if tick < self.first_tick:
+            return Verdict(False, Reason.STALE, f"tick {tick} is below the window {self.first_tick}..{self.last_tick}")
+        bucket = self._seen.get(tick)
+        if bucket is None:
+            bucket = self._seen[tick] = {}
+        fp = hash(msg) if fingerprint is None else fingerprint
+        first = bucket.get(suffix)
         if first is not None:
-            same = "identical" if first == fingerprint else "conflicting"
+            same = "identical" if first == fp else "conflicting"
             return Verdict(False, Reason.DUPLICATE, f"{same} second message for tick {tick}; the first is kept")
-        self._seen[key] = fingerprint
+        bucket[suffix] = fp
         return ACCEPT
 
 
@@ -191,6 +216,11 @@ class RejectionLog:
             return Report(*key, detail[:300], self.totals[key])
         self._unreported[key] += 1
         return None
+
+    @property
+    def pending(self) -> bool:
+        """Rejections counted but not yet reported or summarised."""
+        return bool(self._unreported)
 
     def due(self, now: float) -> list[Summary]:
         """Summaries of keys with unreported rejections whose interval has passed."""

@@ -4,20 +4,20 @@ thread (no hand-off to another thread: the fast path for services whose steps ar
 Facts designed around (measured with zenoh 1.10, docs/architecture.md): publish with
 CongestionControl.BLOCK (the default DROP can lose messages under load); the coordinator
 runs a router-mode session on a loopback port and every service is a client of it, with
-multicast scouting off (peers on a hub do not hear each other without gossip); a session is
+multicast scouting off (peers on a hub do not hear each other without gossip; and a peer link
+between services would bypass the router's access control, docs/security.md); a session is
 always closed (``with``) so exit never hangs; processes are spawned, never forked after
 ``zenoh.open``; publications are gated on liveliness (a publisher's first messages are lost
 if sent before the subscriber's declaration has arrived).
 """
 from __future__ import annotations
 
-import json
 import logging
 import queue
 import socket
 import threading
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 log = logging.getLogger(__name__)
 
@@ -36,39 +36,28 @@ def free_tcp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def zenoh_config(mode: str, endpoint: str) -> Any:
-    """Zenoh config for loopback co-simulation: a router that listens, or a client that connects."""
-    import zenoh
-
-    conf = zenoh.Config()
-    conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    if mode == "router":
-        conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
-        conf.insert_json5("connect/endpoints", "[]")
-        conf.insert_json5("scouting/gossip/enabled", "true")     # tells peers of each other (clients ignore it)
-    elif mode == "peer":
-        # a peer links to the router and, told of the other peers by gossip, to each of them:
-        # publications then take one TCP hop instead of two through the router
-        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        conf.insert_json5("listen/endpoints", json.dumps(["tcp/127.0.0.1:0"]))
-        conf.insert_json5("scouting/gossip/enabled", "true")
-    else:
-        conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
-        conf.insert_json5("listen/endpoints", "[]")
-        conf.insert_json5("scouting/gossip/enabled", "false")
-    return conf
+class SessionRefused(ConnectionError):
+    """Zenoh would not open the session: the router refused it (credentials, certificate) or
+    is unreachable."""
 
 
 class ZenohBus:
-    """One Zenoh session; all subscriptions and liveliness changes go to one FIFO queue."""
+    """One Zenoh session; all subscriptions and liveliness changes go to one FIFO queue.
 
-    def __init__(self, mode: str, endpoint: str):
+    ``config``: a configuration dictionary from thermalsim.runtime.access (the run's
+    authenticated router, or a client of it authenticated as its service)."""
+
+    def __init__(self, config: Mapping[str, Any]):
         import zenoh
+
+        from thermalsim.runtime.security import to_zenoh
 
         self._zenoh = zenoh
         self._queue: "queue.SimpleQueue[BusEvent]" = queue.SimpleQueue()   # C-level: cheap hand-off
-        self._session = zenoh.open(zenoh_config(mode, endpoint))
+        try:
+            self._session = zenoh.open(to_zenoh(config))
+        except zenoh.ZError as exc:
+            raise SessionRefused(str(exc).splitlines()[0][:300]) from None
         self._subs: list[Any] = []
         self._pubs: dict[str, Any] = {}
         self._tokens: list[Any] = []

@@ -125,3 +125,13 @@ def make_tls_files(folder: str | Path, hosts: Iterable[str], *, days: int = 30) 
     write_private(out / "router-key.pem", key)
     # the CA key is not kept: nothing else will ever be signed by this run's CA
     return TlsFiles(ca_path, out / "router.pem", out / "router-key.pem")
+
+
+def tls_files_in(folder: str | Path) -> TlsFiles:
+    """The files ``make_tls_files`` wrote into ``folder``; ``FileNotFoundError`` names a missing one."""
+    out = Path(folder)
+    files = TlsFiles(out / "ca.pem", out / "router.pem", out / "router-key.pem")
+    for p in (files.ca_certificate, files.certificate, files.private_key):
+        if not p.is_file():
+            raise FileNotFoundError(2, "TLS file missing", str(p))
+    return files

@@ -112,6 +112,9 @@ class ServiceSpec:
     #: a step may take long (seconds: an MPC solve), so its process steps in its main thread
     #: rather than in the bus's receive thread (which must keep serving the session)
     long_steps: bool = False
+    #: the longest one step may take [s] (wall clock): the progress deadline allows for it, so
+    #: a long solve is never taken for a stall (thermalsim.runtime.progress)
+    longest_step_s: float = 0.0
     _cache: dict[int, tuple[tuple[str, int], ...]] = field(default_factory=dict, compare=False, repr=False, hash=False)
 
     def __post_init__(self) -> None:
@@ -126,6 +129,8 @@ class ServiceSpec:
         tops = [o.topic for o in self.outputs]
         if len(tops) != len(set(tops)):
             raise ValueError(f"service {self.name}: an output topic is declared twice")
+        if not self.longest_step_s >= 0.0:
+            raise ValueError(f"service {self.name}: longest_step_s must be >= 0, got {self.longest_step_s}")
 
     @property
     def max_lag_ticks(self) -> int:
@@ -185,11 +190,18 @@ def standard_outputs(name: str) -> tuple[Output, ...]:
 
 
 def service_spec(name: str, role: str, *, inputs: tuple[Input, ...] = (), outputs: tuple[Output, ...] = (),
-                 records_all: bool = False, description: str = "", long_steps: bool = False) -> ServiceSpec:
+                 records_all: bool = False, description: str = "", long_steps: bool = False,
+                 longest_step_s: float = 0.0) -> ServiceSpec:
     """A ServiceSpec with the standard outputs added (what every ``declare`` returns)."""
     return ServiceSpec(name=name, role=role, inputs=inputs, outputs=outputs + standard_outputs(name),
-                       records_all=records_all, description=description, long_steps=long_steps)
+                       records_all=records_all, description=description, long_steps=long_steps,
+                       longest_step_s=longest_step_s)
 
+
+#: how far (ticks) any service may run ahead of the slowest one: the coordinator's grant is at
+#: most this far beyond the slowest service's last finished tick, so no genuine message of a
+#: run carries a tick more than this beyond any receiver's next tick
+RUN_AHEAD_TICKS = 60
 
 #: the coordinator's outputs (it is part of the runtime, not a row of the services table)
 COORDINATOR = "coordinator"

@@ -14,8 +14,9 @@
 
 A violation raises ``GraphError`` naming the services and the topic. The resolved ``RunGraph``
 also answers who owns a topic, who reads it, what each service may publish and subscribe
-(``access_table``, for an access-control configuration), which service to blame when a run
-stalls, and the causality table of docs/causality.md.
+(``access_suffixes``: the router's access control is generated from it), which upstream ticks
+each service needs (``progress_needs``: the progress deadline), which service to blame when a
+run stalls, and the causality table of docs/causality.md.
 """
 from __future__ import annotations
 
@@ -25,6 +26,7 @@ from dataclasses import dataclass
 from typing import Iterable, Mapping
 
 from thermalsim.runtime.declare import COORDINATOR, COORDINATOR_OUTPUTS, Every, Input, Output, ServiceSpec
+from thermalsim.runtime.progress import Dependency
 
 
 class GraphError(ValueError):
@@ -81,25 +83,40 @@ class RunGraph:
         return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
 
     # -- access control (what an authenticated service may do) --------------------------------
-    def access_table(self, root: str) -> dict[str, dict[str, tuple[str, ...]]]:
-        """Per service (and the coordinator): the key expressions it may publish and subscribe.
-
-        Keys are full Zenoh key expressions under ``root`` (``thermalsim/<run_id>``). Every
-        service also reads the coordinator's clock; the coordinator reads every service's
-        start-up, progress and error topics.
-        """
-        clock = tuple(f"{root}/{o.topic}" for o in COORDINATOR_OUTPUTS)
+    def access_suffixes(self) -> dict[str, dict[str, tuple[str, ...]]]:
+        """Per service (and the coordinator): the run-relative key expressions it may publish
+        (its outputs) and subscribe to (its inputs, or ``**`` for a recorder, and the clock).
+        The coordinator reads every service's start-up, progress and error topics."""
+        clock = tuple(o.topic for o in COORDINATOR_OUTPUTS)
         table: dict[str, dict[str, tuple[str, ...]]] = {}
         for s in self.specs:
-            subs = tuple(f"{root}/{t}" for t in s.subscriptions())
-            table[s.name] = {"publish": tuple(f"{root}/{o.topic}" for o in s.outputs),
-                             "subscribe": tuple(sorted(set(subs + clock)))}
+            table[s.name] = {"publish": tuple(o.topic for o in s.outputs),
+                             "subscribe": tuple(sorted(set(s.subscriptions() + clock)))}
         table[COORDINATOR] = {
             "publish": clock,
-            "subscribe": tuple(f"{root}/svc/{s.name}/{kind}" for s in self.specs
-                               for kind in ("ready", "progress", "error")),
+            "subscribe": tuple(f"svc/{s.name}/{kind}" for s in self.specs for kind in ("ready", "progress", "error")),
         }
         return table
+
+    def access_table(self, root: str) -> dict[str, dict[str, tuple[str, ...]]]:
+        """``access_suffixes`` as full Zenoh key expressions under ``root`` (``thermalsim/<run_id>``)."""
+        return {name: {what: tuple(f"{root}/{k}" for k in keys) for what, keys in grant.items()}
+                for name, grant in self.access_suffixes().items()}
+
+    # -- progress (which upstream ticks each service's next tick needs) -------------------------
+    def progress_needs(self) -> dict[str, tuple[Dependency, ...]]:
+        """Per service: the upstream ticks its tick k needs finished. An input on topic t (lag
+        l) owned by o needs o's tick k - l if t is a step output, and o's tick k - l - 1 if t is
+        a release output (released right after o's step of the tick before)."""
+        out: dict[str, tuple[Dependency, ...]] = {}
+        for s in self.specs:
+            deps = set()
+            for i in s.inputs:
+                owner = self.owners[i.topic]
+                extra = 1 if self.outputs[i.topic].phase == "release" else 0
+                deps.add(Dependency(owner, i.lag_ticks + extra, i.rate.period_ticks, i.rate.offset_ticks))
+            out[s.name] = tuple(sorted(deps, key=lambda d: (d.upstream, d.lag, d.every, d.offset)))
+        return out
 
     # -- stalls ---------------------------------------------------------------------------------
     def blame(self, waiting: Mapping[str, Iterable[str]]) -> str | None:

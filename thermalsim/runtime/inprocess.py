@@ -19,6 +19,7 @@ from tqdm import tqdm
 from thermalsim.protocols import encode
 from thermalsim.protocols.codec import validate
 from thermalsim.runtime.core import RecorderCore
+from thermalsim.runtime.declare import RUN_AHEAD_TICKS
 from thermalsim.runtime.plan import Plan, build_plan
 from thermalsim.runtime.stepper import Stepper
 from thermalsim.scenario import TICK_S, Scenario
@@ -26,7 +27,7 @@ from thermalsim.scenario import TICK_S, Scenario
 log = logging.getLogger(__name__)
 
 #: how far (ticks) any service may run ahead of the slowest one
-DEFAULT_WINDOW_TICKS = 60
+DEFAULT_WINDOW_TICKS = RUN_AHEAD_TICKS
 
 Observer = Callable[[str, Any], None]
 

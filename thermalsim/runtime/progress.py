@@ -18,8 +18,16 @@ from typing import Mapping, Sequence
 
 @dataclass(frozen=True)
 class Dependency:
+    """Tick k of a service needs the upstream's tick k - ``lag`` finished, at the ticks k with
+    k mod ``every`` = ``offset`` (an input needed every 10 min, say)."""
+
     upstream: str
     lag: int = 0                     # tick k needs the upstream's tick k - lag
+    every: int = 1
+    offset: int = 0
+
+    def applies(self, tick: int) -> bool:
+        return self.every == 1 or tick % self.every == self.offset
 
 
 @dataclass(frozen=True)
@@ -86,7 +94,7 @@ class ProgressWatch:
             return False
         if self.max_ahead is not None and nxt > min(self.done.values()) + 1 + self.max_ahead:
             return False
-        return all(self.done[d.upstream] >= nxt - d.lag for d in self.needs[service])
+        return all(self.done[d.upstream] >= nxt - d.lag for d in self.needs[service] if d.applies(nxt))
 
     def check(self, now: float) -> Stall | None:
         wedged = tuple(sorted(s for s, t in self._ready_since.items() if now - t > self.deadline_s[s]))
@@ -117,7 +125,7 @@ class ProgressWatch:
             seen.add(s)
             nxt = self.done[s] + 1
             for d in self.needs[s]:
-                if self.done[d.upstream] < nxt - d.lag:
+                if d.applies(nxt) and self.done[d.upstream] < nxt - d.lag:
                     if d.upstream in wedged:
                         return True
                     stack.append(d.upstream)

@@ -240,12 +240,13 @@ def parse_endpoint(text: str) -> Endpoint:
     return Endpoint(proto, host, int(port))
 
 
-def check_listen_endpoints(endpoints: Iterable[str], tls: TlsFiles | None) -> list[Endpoint]:
-    """Loopback may be plain TCP; anything else must be ``tls/`` (or ``quic/``) with TLS files."""
+def check_listen_endpoints(endpoints: Iterable[str], tls: TlsFiles | bool | None) -> list[Endpoint]:
+    """Loopback may be plain TCP; anything else must be ``tls/`` (or ``quic/``) with TLS files.
+    ``tls``: the files, or True when they are about to be made (a launcher checks first)."""
     out = []
     for text in endpoints:
         ep = parse_endpoint(text)
-        if ep.protocol in ("tls", "quic") and tls is None:
+        if ep.protocol in ("tls", "quic") and not tls:
             raise SecurityConfigError(f"endpoint {text}", "a tls/ or quic/ endpoint needs a certificate and key")
         if not ep.loopback and ep.protocol not in ("tls", "quic"):
             raise SecurityConfigError(f"endpoint {text}", f"{ep.host} is not loopback: listen on tls/{ep.host}:{ep.port} "

@@ -7,15 +7,21 @@ checks the connection graph, builds the core of row NAME and its ``Stepper``, an
   token; waits until the tokens of every service of the run and of the coordinator are
   visible (so every subscription this service publishes to has reached the router), then
   publishes ``ServiceReady`` with the digest of the declarations it built;
-* loop: each received message is decoded and validated once, checked for its run, its
-  simulated time and its owner (the service that declares the topic), and offered to the
-  stepper; the stepper then runs every tick whose inputs are in, up to the coordinator's
-  grant, and what the core publishes goes out at once. Every ``PROGRESS_EVERY_TICKS`` ticks
-  (and while blocked) the service reports its progress to the coordinator.
+* loop: each received message is decoded once with the run's wire limits and admitted or
+  refused by the receiving rules (thermalsim.runtime.receiver: run, owner, source, the tick
+  window of the coordinator's run-ahead bound, one message per topic and tick); an admitted one is
+  offered to the stepper, which runs every tick whose inputs are in, up to the grant, and
+  what the core publishes goes out at once (encoded with the same limits). Every
+  ``PROGRESS_EVERY_TICKS`` ticks, and whenever it has been idle for ``BLOCKED_REPORT_S``, the
+  service reports its progress to the coordinator (what it waits for, if anything).
 
-Malformed messages are rejected with an ErrorReport and the service keeps running.
-SIGTERM/SIGINT stop it cleanly (the session is closed; a recorder finishes its MCAP as
-'interrupted'). Exit codes: thermalsim.exitcodes.
+The session is authenticated as the service (``--credentials``, a 0600 file the launcher
+wrote; with TLS ``--ca-certificate``): the router lets it put only on its own keys and
+receive only what it reads (docs/security.md). Refused messages are reported rate-limited on
+``svc/<name>/error`` (a recorder writes them into its recording) and the service keeps
+running. SIGTERM/SIGINT stop it cleanly (the session is closed; a recorder finishes its MCAP
+as 'interrupted'). A fatal fault is reported on ``svc/<name>/error`` ("fatal: ...") before the
+process exits. Exit codes: thermalsim.exitcodes (an output that cannot be written: 4).
 """
 from __future__ import annotations
 
@@ -29,15 +35,22 @@ import threading
 import time
 from typing import Any
 
+from pathlib import Path
+
 from thermalsim.building import ConfigError
 from thermalsim.exitcodes import ExitCode
-from thermalsim.protocols import ErrorReport, Grant, Progress, ProtocolError, RunControl, ServiceReady, Topics, decode
-from thermalsim.protocols import encode
+from thermalsim.outputs import OutputError
+from thermalsim.protocols import ErrorReport, Grant, Progress, RunControl, ServiceReady, Topics, encode
+from thermalsim.protocols.limits import WireLimits
 from thermalsim.protocols.messages import PROTOCOL_VERSION
 from thermalsim.protocols.topics import topic_type
-from thermalsim.runtime.bus import ZenohBus
-from thermalsim.runtime.declare import COORDINATOR
+from thermalsim.runtime.access import service_client_config, wire_limits
+from thermalsim.runtime.bus import SessionRefused, ZenohBus
+from thermalsim.runtime.declare import COORDINATOR, RUN_AHEAD_TICKS
 from thermalsim.runtime.plan import Plan, build_plan
+from thermalsim.runtime.admission import Reason, summarise_counts
+from thermalsim.runtime.receiver import Receiver, Refusal
+from thermalsim.runtime.security import SecurityConfigError, read_credential
 from thermalsim.runtime.stepper import Rejected, Stepper
 from thermalsim.scenario import TICK_S, load_scenario
 
@@ -61,6 +74,9 @@ def common_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", required=True, help="scenario TOML (path or bundled name)")
     parser.add_argument("--run-id", required=True, help="run id (topic scope)")
     parser.add_argument("--endpoint", required=True, help="coordinator router endpoint, e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--credentials", required=True,
+                        help="this service's credential file (JSON, mode 0600) written by the launcher")
+    parser.add_argument("--ca-certificate", help="the run's CA certificate (a tls/ endpoint)")
     parser.add_argument("--out", help="MCAP output path (recorders only)")
     parser.add_argument("--input-timeout", type=float, default=300.0, help="seconds to wait for a tick's inputs")
     parser.add_argument("--log-level", default="INFO")
@@ -69,7 +85,8 @@ def common_args(parser: argparse.ArgumentParser) -> None:
 class ServiceRunner:
     """One service's loop over its Zenoh session (see the module docstring)."""
 
-    def __init__(self, stepper: Stepper, plan: Plan, bus: ZenohBus, topics: Topics, input_timeout_s: float = 300.0):
+    def __init__(self, stepper: Stepper, plan: Plan, bus: ZenohBus, topics: Topics, limits: WireLimits,
+                 input_timeout_s: float = 300.0):
         self.stepper = stepper
         self.spec = stepper.spec
         self.name = stepper.name
@@ -77,28 +94,67 @@ class ServiceRunner:
         self.graph = plan.graph
         self.bus = bus
         self.topics = topics
+        self.limits = limits
         self.input_timeout_s = input_timeout_s
+        self.receiver = Receiver(self.name, topics.run_id, self.graph, limits, records_all=self.spec.records_all)
         self.granted = 0
-        self.reported = -1
+        self.reported = -1                # the next_tick of the last progress report
         self.blocked_since = time.monotonic()
         self.last_blocked_report = 0.0
         self._early: list[Any] = []
         self._root = topics.root + "/"
         self._suffix_cache: dict[str, tuple[str, Any]] = {}
+        self._keep = self.spec.max_lag_ticks
+        self._update_window()
 
     # -- helpers -------------------------------------------------------------------------------
     def publish(self, suffix: str, msg: Any) -> None:
-        self.bus.publish(self.topics.key(suffix), encode(msg))
+        self.bus.publish(self.topics.key(suffix), encode(msg, limits=self.limits))
 
-    def _reject(self, topic: str, reason: str) -> None:
-        log.warning("%s: rejected message on %s: %s", self.name, topic, reason)
-        if self.spec.records_all:
-            self.stepper.record_rejection(topic, reason)
+    def _now_tick(self) -> int:
+        return min(self.stepper.next_tick, self.stepper.n_ticks - 1)
+
+    def _report(self, refusal: Refusal | None) -> None:
+        """One refusal report (already rate-limited by the receiver): logged, and recorded by a
+        recorder or published on ``svc/<name>/error``."""
+        if refusal is None:
             return
-        k = min(self.stepper.next_tick, self.stepper.n_ticks - 1)
+        log.warning("%s: refused a message on %s: %s", self.name, refusal.topic, refusal.text)
+        if self.spec.records_all:
+            self.stepper.record_rejection(refusal.topic, refusal.text)
+            return
+        k = self._now_tick()
         self.publish(f"svc/{self.name}/error", ErrorReport(
-            run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.name, topic=topic,
-            reason=reason[:1000]))
+            run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.name, topic=refusal.topic,
+            reason=refusal.text[:1000]))
+
+    def fatal(self, reason: str) -> None:
+        """Tell the coordinator why this process is about to exit (best effort)."""
+        k = self._now_tick()
+        try:
+            self.publish(f"svc/{self.name}/error", ErrorReport(
+                run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.name,
+                topic=f"svc/{self.name}", reason=f"fatal: {reason}"[:1000]))
+        except Exception:  # noqa: BLE001 - the session may be gone already
+            log.debug("%s: could not publish the fatal report", self.name, exc_info=True)
+
+    def finish_reports(self) -> None:
+        """Pending summaries of refused messages, and the totals in the log (end of the run)."""
+        for refusal in self.receiver.flush():
+            self._report(refusal)
+        totals = self.receiver.totals()
+        if totals:
+            log.warning("%s: refused %d message(s) in all:\n%s", self.name, sum(n for _, n in totals),
+                        "\n".join(summarise_counts(totals)))
+
+    def _update_window(self) -> None:
+        """Accept ticks from the oldest one still needed to the furthest any genuine publisher
+        can be: the grant is at most RUN_AHEAD_TICKS beyond the slowest service's finished
+        ticks, and this service is not slower than the slowest. (Not the grant this service
+        has seen: a publisher's message can overtake the grant it was computed under.)"""
+        st = self.stepper
+        first = st.next_tick if self.spec.records_all else max(st.next_tick - self._keep, 0)
+        self.receiver.set_window(first, st.next_tick + RUN_AHEAD_TICKS)
 
     def handshake(self, timeout_s: float = 60.0) -> None:
         t = self.topics
@@ -153,17 +209,13 @@ class ServiceRunner:
             return None
         try:
             suffix, cls = self._classify(ev.key)
-        except (KeyError, ValueError) as exc:
-            self._reject(ev.key, str(exc))
+        except (KeyError, ValueError):
+            self._report(self.receiver.unknown_topic(ev.key[:200], self._now_tick()))
             return None
         if cls is Grant or cls is RunControl:
-            try:
-                msg: Any = decode(ev.payload, cls)
-            except ProtocolError as exc:
-                self._reject(suffix, str(exc))
-                return None
-            if msg.source != COORDINATOR or msg.run_id != self.topics.run_id:
-                self._reject(suffix, f"{cls.SCHEMA_NAME} from {msg.source!r}, not this run's coordinator")
+            msg, refusal = self.receiver.accept_clock(suffix, cls, ev.payload, self._now_tick())
+            if msg is None:
+                self._report(refusal)
                 return None
             if isinstance(msg, Grant):
                 self.granted = max(self.granted, msg.until_tick)
@@ -177,20 +229,14 @@ class ServiceRunner:
         output = self.graph.outputs.get(suffix)
         if output is not None and not output.recorded:
             return None                      # another service's control plane (a recorder sees '**')
+        msg, refusal = self.receiver.accept(suffix, cls, ev.payload, self._now_tick())
+        if msg is None:
+            self._report(refusal)
+            return None
         try:
-            msg = decode(ev.payload, cls)
-            if msg.run_id != self.topics.run_id:
-                raise ProtocolError(cls.SCHEMA_NAME, "run_id", f"{msg.run_id!r} is not this run ({self.topics.run_id!r})")
-            if msg.sim_time_s != msg.tick * TICK_S:
-                raise ProtocolError(cls.SCHEMA_NAME, "sim_time_s", f"{msg.sim_time_s} != tick*{TICK_S}")
-            owner = self.graph.owner_of(suffix)
-            if owner is None:
-                raise ProtocolError(cls.SCHEMA_NAME, "<topic>", f"no service of this run declares {suffix!r}")
-            if msg.source != owner:
-                raise ProtocolError(cls.SCHEMA_NAME, "source", f"{msg.source!r} does not own {suffix!r} ({owner!r} does)")
             self.stepper.offer(suffix, msg, ev.payload if self.spec.records_all else None)
-        except (ProtocolError, Rejected) as exc:
-            self._reject(suffix, str(exc))
+        except Rejected as exc:              # a second line of defence: admission refuses these first
+            self._report(self.receiver.refuse(msg.source, suffix, Reason.DUPLICATE, str(exc), self._now_tick()))
         return None
 
     def _advance(self) -> None:
@@ -201,20 +247,27 @@ class ServiceRunner:
         now = time.monotonic()
         if st.next_tick != before:
             self.blocked_since = now
-            last = st.next_tick - 1
-            if last // PROGRESS_EVERY_TICKS != (before - 1) // PROGRESS_EVERY_TICKS or st.done:
-                self._progress(last, (), 0.0)
-        elif not st.done and st.next_tick < self.granted and now - self.blocked_since > BLOCKED_REPORT_S \
+            self._update_window()
+            for refusal in self.receiver.summaries(st.next_tick):
+                self._report(refusal)
+            if (st.next_tick - 1) // PROGRESS_EVERY_TICKS != (before - 1) // PROGRESS_EVERY_TICKS or st.done:
+                self._progress(())
+        elif not st.done and now - self.blocked_since > BLOCKED_REPORT_S \
                 and now - self.last_blocked_report > BLOCKED_REPORT_S:
-            self.last_blocked_report = now
-            self._progress(st.next_tick - 1, tuple(st.missing()), now - self.blocked_since)
+            # idle: say exactly where it stands (the coordinator's progress watch relies on
+            # it) and, if it is short of inputs rather than of the grant, what it waits for
+            waiting = tuple(st.missing()) if st.next_tick < self.granted else ()
+            if waiting or self.reported != st.next_tick:
+                self.last_blocked_report = now
+                self._progress(waiting, now - self.blocked_since)
 
-    def _progress(self, tick: int, waiting: tuple[str, ...], blocked_s: float) -> None:
-        k = max(tick, 0)
-        self.reported = max(self.reported, tick)
+    def _progress(self, waiting: tuple[str, ...], blocked_s: float = 0.0) -> None:
+        nxt = self.stepper.next_tick
+        k = max(nxt - 1, 0)
+        self.reported = nxt
         self.publish(f"svc/{self.name}/progress", Progress(
             run_id=self.topics.run_id, tick=k, sim_time_s=k * TICK_S, source=self.name,
-            waiting_for=",".join(waiting)[:2000], blocked_s=round(blocked_s, 3)))
+            waiting_for=",".join(waiting)[:2000], blocked_s=round(blocked_s, 3), next_tick=nxt))
 
     def loop(self) -> str:
         """Step in the main thread over the queue (long steps) or in the receive thread."""
@@ -331,27 +384,36 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
         sc = load_scenario(args.scenario)
         plan = build_plan(sc, args.run_id)
         spec = plan.spec(name)
+        credential = read_credential(args.credentials)
+        config = service_client_config(args.endpoint, credential,
+                                       Path(args.ca_certificate) if args.ca_certificate else None)
         core = plan.make_core(name, sc, args.run_id, args.out if spec.records_all else None)
         stepper = Stepper(core, spec, sc.n_ticks, TICK_S)
-        with ZenohBus(os.environ.get("THERMALSIM_ZENOH_MODE", "client"), args.endpoint) as bus:
-            runner = ServiceRunner(stepper, plan, bus, Topics(args.run_id), args.input_timeout)
-            runner.handshake()
-            cpu_ready = _cpu_s()
-            profile_dir = os.environ.get("THERMALSIM_PROFILE_DIR")   # developer aid: cProfile each service
-            if profile_dir:
-                import cProfile
-                prof = cProfile.Profile()
-                status = prof.runcall(runner.loop)
-                prof.dump_stats(os.path.join(profile_dir, f"{name}.prof"))
-            else:
-                status = runner.loop()
+        with ZenohBus(config) as bus:
+            runner = ServiceRunner(stepper, plan, bus, Topics(args.run_id), wire_limits(sc), args.input_timeout)
+            try:
+                runner.handshake()
+                cpu_ready = _cpu_s()
+                status = _run_loop(runner, name)
+                runner.finish_reports()
+            except (_Interrupted, KeyboardInterrupt):
+                raise
+            except BaseException as exc:
+                runner.fatal(str(exc) if isinstance(exc, OutputError) else f"{type(exc).__name__}: {exc}")
+                raise
             code = int(ExitCode.OK) if status == "complete" else int(ExitCode.PEER_LOST)
     except _Interrupted as exc:
         log.warning("%s: interrupted by %s", name, exc)
         status, code = "interrupted", int(ExitCode.INTERRUPTED)
-    except ConfigError as exc:
+    except (ConfigError, SecurityConfigError) as exc:
         log.error("%s: %s", name, exc)
         status, code = "aborted", int(ExitCode.BAD_INPUT)
+    except SessionRefused as exc:
+        log.error("%s: the run's router at %s refused the session or is unreachable: %s", name, args.endpoint, exc)
+        status, code = "aborted", int(ExitCode.PEER_LOST)
+    except OutputError as exc:               # disk full, unwritable folder: one line naming the path
+        log.error("%s: %s", name, exc)
+        status, code = "aborted", int(ExitCode.OUTPUT_ERROR)
     except Exception as exc:
         log.exception("%s failed: %s", name, exc)
         status, code = "aborted", int(ExitCode.FAULT)
@@ -362,12 +424,26 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
                 path = getattr(stepper.core, "result_path", None)
                 if path is not None:
                     log.info("%s: recording written to %s (%s)", name, path, status)
+            except OutputError as exc:
+                log.error("%s: while finishing: %s", name, exc)
+                code = int(ExitCode.OUTPUT_ERROR)
             except Exception:
                 log.exception("%s: error while finishing", name)
         ru = resource.getrusage(resource.RUSAGE_SELF)
         log.info("%s: exit %d (%s); CPU %.2f s user + %.2f s system, %.2f s of it after start-up", name, code,
                  status, ru.ru_utime, ru.ru_stime, _cpu_s() - cpu_ready)
     return code
+
+
+def _run_loop(runner: ServiceRunner, name: str) -> str:
+    profile_dir = os.environ.get("THERMALSIM_PROFILE_DIR")   # developer aid: cProfile each service
+    if not profile_dir:
+        return runner.loop()
+    import cProfile
+    prof = cProfile.Profile()
+    status = str(prof.runcall(runner.loop))
+    prof.dump_stats(os.path.join(profile_dir, f"{name}.prof"))
+    return status
 
 
 def _cpu_s() -> float:
