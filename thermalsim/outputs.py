@@ -25,6 +25,11 @@ class OutputError(OSError):
         super().__init__(f"cannot write {self.path}: {reason}")
 
 
+def output_error(path: str | Path, exc: OSError) -> OutputError:
+    """An ``OutputError`` for ``path`` saying in words what ``exc`` means (disk full, ...)."""
+    return OutputError(path, _reason(exc))
+
+
 def _reason(exc: OSError) -> str:
     if exc.errno == errno.ENOSPC:
         return "no space left on the device"

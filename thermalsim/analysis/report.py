@@ -15,7 +15,7 @@ from thermalsim.analysis.plot import plot_run
 from thermalsim.analysis.timeseries import write_timeseries
 from thermalsim.metrics.iso import IsoAssumptions, iso_assumptions
 from thermalsim.metrics.kpis import ComfortSeries, KpiAccumulator, comfort_series, room_limits_of, warmup_days_of
-from thermalsim.outputs import ensure_dir, write_text
+from thermalsim.outputs import ensure_dir, output_error, write_text
 from thermalsim.recording.rundata import RunData
 
 __all__ = ["report", "run_kpis", "kpis_document", "write_kpis_json", "KPIS_JSON_VERSION"]
@@ -99,6 +99,12 @@ def report(run: RunData, out_dir: str | Path, *, timeseries_format: str = "csv",
     if timeseries_format not in ("csv", "parquet"):
         raise ValueError(f"timeseries_format must be 'csv' or 'parquet', got {timeseries_format!r}")
     out = ensure_dir(out_dir)
+    # an earlier report's done marker goes first: until the new one is written whole, the folder
+    # must not look like a complete report of this recording
+    try:
+        (out / "kpis.json").unlink(missing_ok=True)
+    except OSError as exc:
+        raise output_error(out / "kpis.json", exc) from None
     wd = warmup_days_of(run) if warmup_days is None else int(warmup_days)
     iso = _iso_for(run, 1.1, None, 50.0, None)
     comfort = comfort_series(run, iso)

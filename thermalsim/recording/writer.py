@@ -7,6 +7,8 @@ encoding ``msgpack``) under a JSON Schema record per message type (schema encodi
 simulated ticks (deterministic), so a crash loses at most that much. The file is written as
 ``<name>.mcap.partial`` and renamed to ``<name>.mcap`` only when the run completed; an aborted
 run is finished and renamed ``<name>.aborted.mcap`` - a half-written result never looks complete.
+A write that fails (disk full, folder gone) raises ``OutputError`` naming the file; the file is
+then left as ``.partial`` (the stream reader recovers what reached the disk).
 """
 from __future__ import annotations
 
@@ -19,6 +21,7 @@ from typing import Any, Iterable
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 
+from thermalsim.outputs import ensure_dir, output_error
 from thermalsim.protocols.codec import json_schema
 
 NS_PER_S = 1_000_000_000
@@ -29,11 +32,14 @@ _MESSAGE_OPCODE = 0x05
 class McapRecorder:
     def __init__(self, final_path: str | Path, *, library: str, flush_every_ticks: int = 20):
         self.final_path = Path(final_path)
-        self.final_path.parent.mkdir(parents=True, exist_ok=True)
+        ensure_dir(self.final_path.parent)
         self.partial_path = self.final_path.with_name(self.final_path.name + ".partial")
-        self._fh = open(self.partial_path, "wb")
-        self._writer = Writer(self._fh, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
-        self._writer.start(profile="", library=library)
+        try:
+            self._fh = open(self.partial_path, "wb")
+            self._writer = Writer(self._fh, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
+            self._writer.start(profile="", library=library)
+        except OSError as exc:
+            raise output_error(self.partial_path, exc) from None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._seq: dict[int, int] = {}
@@ -43,7 +49,10 @@ class McapRecorder:
         self._finished = False
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+        try:
+            self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+        except OSError as exc:
+            raise output_error(self.partial_path, exc) from None
 
     def _channel(self, topic: str, msg_type: Any) -> int:
         cid = self._channels.get(topic)
@@ -62,6 +71,12 @@ class McapRecorder:
         return cid
 
     def write(self, topic: str, msg_type: Any, payload: bytes, sim_time_s: float) -> None:
+        try:
+            self._write(topic, msg_type, payload, sim_time_s)
+        except OSError as exc:
+            raise output_error(self.partial_path, exc) from None
+
+    def _write(self, topic: str, msg_type: Any, payload: bytes, sim_time_s: float) -> None:
         cid = self._channel(topic, msg_type)
         seq = self._seq.get(cid, 0)
         self._seq[cid] = seq + 1
@@ -78,6 +93,12 @@ class McapRecorder:
         does (tests/test_cli_and_recording.py compares the two byte for byte). Falls back to
         ``write`` if this mcap version's writer is laid out differently.
         """
+        try:
+            self._write_many(records)
+        except OSError as exc:
+            raise output_error(self.partial_path, exc) from None
+
+    def _write_many(self, records: Iterable[tuple[str, Any, bytes, float]]) -> None:
         w = self._writer
         chunk = getattr(w, "_Writer__chunk_builder", None)
         stats = getattr(w, "_Writer__statistics", None)
@@ -87,7 +108,7 @@ class McapRecorder:
         if chunk is None or stats is None or finalize is None or buf is None or chunk_size is None \
                 or not hasattr(chunk, "message_indices"):
             for topic, msg_type, payload, sim_time_s in records:
-                self.write(topic, msg_type, payload, sim_time_s)
+                self._write(topic, msg_type, payload, sim_time_s)
             return
         pack = _MESSAGE_HEADER.pack
         counts = stats.channel_message_counts
@@ -123,17 +144,33 @@ class McapRecorder:
 
     def tick_done(self, tick: int) -> None:
         if tick - self._last_flush_tick >= self.flush_every_ticks:
-            self._writer.flush()
+            try:
+                self._writer.flush()
+            except OSError as exc:
+                raise output_error(self.partial_path, exc) from None
             self._last_flush_tick = tick
 
     def finish(self, status: str, reason: str = "") -> Path:
-        """Write the run-status metadata, the summary, and move the file to its final name."""
+        """Write the run-status metadata, the summary, and move the file to its final name.
+        If that fails (``OutputError``), the file stays ``.partial``: never complete-looking."""
         if self._finished:
             return self.final_path
         self._finished = True
-        self.add_metadata("run_status", {"status": status, "reason": reason, "messages": str(self.n_messages)})
-        self._writer.finish()
-        self._fh.close()
-        target = self.final_path if status == "complete" else self.final_path.with_suffix(f".{status}.mcap")
-        os.replace(self.partial_path, target)
+        try:
+            self._writer.add_metadata("run_status", {"status": status, "reason": reason,
+                                                     "messages": str(self.n_messages)})
+            self._writer.finish()
+            self._fh.close()
+            target = self.final_path if status == "complete" else self.final_path.with_suffix(f".{status}.mcap")
+            os.replace(self.partial_path, target)
+        except OSError as exc:
+            self._abandon()
+            raise output_error(self.partial_path, exc) from None
         return target
+
+    def _abandon(self) -> None:
+        """Close the file without finishing it (it stays ``.partial``)."""
+        try:
+            self._fh.close()
+        except OSError:
+            pass

@@ -16,6 +16,7 @@ from typing import Any, Callable, Iterable
 
 from tqdm import tqdm
 
+from thermalsim.outputs import OutputError
 from thermalsim.protocols import encode
 from thermalsim.protocols.codec import validate
 from thermalsim.runtime.core import RecorderCore
@@ -115,6 +116,10 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
         for st in steppers:
             try:
                 st.finish(status, reason)
+            except OutputError as exc:        # disk full: one line naming the file, no traceback
+                log.error("%s: while finishing: %s", st.name, exc)
+                if status == "complete":
+                    raise
             except Exception:
                 log.exception("%s: error while finishing", st.name)
                 if status == "complete":
