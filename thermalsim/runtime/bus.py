@@ -9,6 +9,13 @@ between services would bypass the router's access control, docs/security.md); a 
 always closed (``with``) so exit never hangs; processes are spawned, never forked after
 ``zenoh.open``; publications are gated on liveliness (a publisher's first messages are lost
 if sent before the subscriber's declaration has arrived).
+
+Never a blocking put in Zenoh's callback thread: with direct delivery, ``publish`` hands the
+message to one sender thread (``send_from_thread``). A put with CongestionControl.BLOCK
+waits while the router's queue towards this session is full; if the thread waiting is the
+one that reads this session's link, the router's queue never drains - a deadlock that a flood
+of 90 k messages made happen (the router's forwarding blocks on a full queue towards a
+client whose reader is itself blocked in a put). The sender thread keeps the order of puts.
 """
 from __future__ import annotations
 
@@ -64,6 +71,9 @@ class ZenohBus:
         self._lock = threading.Lock()
         self._closed = False
         self._handler: Callable[[BusEvent], None] | None = None
+        self._outbox: "queue.SimpleQueue[tuple[Any, bytes] | None] | None" = None
+        self._sender: threading.Thread | None = None
+        self._send_error: BaseException | None = None
 
     # -- receiving ---------------------------------------------------------------------------
     def deliver_to(self, handler: Callable[[BusEvent], None] | None) -> None:
@@ -120,11 +130,50 @@ class ZenohBus:
         pub = self._pubs.get(key)
         if pub is None:
             pub = self.declare_publisher(key)
-        pub.put(payload)
+        outbox = self._outbox
+        if outbox is None:
+            pub.put(payload)
+            return
+        if self._send_error is not None:
+            raise ConnectionError(f"the sender thread failed: {self._send_error}")
+        outbox.put((pub, payload))
+
+    def send_from_thread(self) -> None:
+        """From now on every ``publish`` is put by one sender thread, in order (call before
+        publishing from Zenoh's callback thread; see the module docstring)."""
+        if self._outbox is not None:
+            return
+        outbox: "queue.SimpleQueue[tuple[Any, bytes] | None]" = queue.SimpleQueue()
+
+        def send() -> None:
+            while (item := outbox.get()) is not None:
+                try:
+                    item[0].put(item[1])
+                except BaseException as exc:  # noqa: BLE001 - reported by the next publish
+                    self._send_error = exc
+                    return
+
+        self._outbox = outbox
+        self._sender = threading.Thread(target=send, name="zenoh-sender", daemon=True)
+        self._sender.start()
+
+    def flush(self, timeout_s: float = 10.0) -> bool:
+        """Wait until every message handed to the sender thread is put (and stop it); True
+        if they all were. Later publishes are put directly."""
+        outbox, sender = self._outbox, self._sender
+        if outbox is None or sender is None:
+            return True
+        self._outbox = None
+        outbox.put(None)
+        sender.join(timeout_s)
+        self._sender = None
+        return not sender.is_alive() and self._send_error is None
 
     def close(self) -> None:
         if self._closed:
             return
+        if not self.flush():
+            log.warning("messages still unsent when the session closed")
         self._closed = True
         for obj in [*self._tokens, *self._subs, *self._pubs.values()]:
             try:

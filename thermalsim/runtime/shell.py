@@ -26,6 +26,7 @@ process exits. Exit codes: thermalsim.exitcodes (an output that cannot be writte
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import os
 import resource
@@ -60,6 +61,8 @@ log = logging.getLogger("thermalsim.shell")
 PROGRESS_EVERY_TICKS = 10
 #: a blocked service reports what it waits for after this long, and again this often [s]
 BLOCKED_REPORT_S = 2.0
+#: on the way out, how long to wait for a step still running in Zenoh's callback thread [s]
+STEP_EXIT_WAIT_S = 2.0
 
 
 class _Interrupted(Exception):
@@ -302,6 +305,7 @@ class ServiceRunner:
                     outcome["error"] = exc
                     finished.set()
 
+        self.bus.send_from_thread()          # no blocking put in Zenoh's callback thread (bus.py)
         with lock:
             self.bus.deliver_to(on_event)
         try:
@@ -309,8 +313,13 @@ class ServiceRunner:
         finally:
             finished.set()                 # callbacks from now on return at once
             self.bus.deliver_to(None)
-            with lock:                     # wait for a callback still inside the stepper
-                pass
+            # wait for a callback still inside the stepper - unless it is wedged there (the
+            # coordinator named it and it is being stopped): then leave without it
+            if lock.acquire(timeout=STEP_EXIT_WAIT_S):
+                lock.release()
+            else:
+                log.error("%s: a step is still running after %.0f s (wedged); leaving it", self.name,
+                          STEP_EXIT_WAIT_S)
         if "error" in outcome:
             raise outcome["error"]
         return str(outcome["status"])
@@ -377,6 +386,7 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
                         format=f"%(asctime)s {name} %(levelname)s %(message)s")
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)   # `kill -USR1 <pid>`: every thread's stack to the log
     status, code = "aborted", int(ExitCode.FAULT)
     stepper: Stepper | None = None
     cpu_ready = _cpu_s()
