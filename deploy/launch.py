@@ -239,12 +239,14 @@ class Launcher:
             if p != self.mcap_path:
                 p.unlink(missing_ok=True)
 
-    def _spawn(self, name: str, argv: list[str], log_path: Path | None) -> subprocess.Popen:
+    def _spawn(self, name: str, argv: list[str], log_path: Path | None, pass_fds: tuple[int, ...] = ()
+               ) -> subprocess.Popen:
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
         stderr = open(log_path, "w") if log_path else None
         proc = subprocess.Popen([sys.executable, *argv], stdin=subprocess.DEVNULL,
-                                stdout=stderr if stderr else None, stderr=stderr if stderr else None, env=env)
+                                stdout=stderr if stderr else None, stderr=stderr if stderr else None, env=env,
+                                pass_fds=pass_fds)
         self.procs[name] = proc
         if log_path:
             self.logs[name] = log_path
@@ -272,6 +274,22 @@ class Launcher:
                 proc.kill()
                 proc.wait()
 
+    def _stop_blamed(self, names: list[str]) -> None:
+        """SIGTERM (and SIGCONT) to the services an abort blames; any still there after the
+        grace period is killed - a wedged process may never get to its signal handler."""
+        self._signal(names, signal.SIGTERM)
+        deadline = time.monotonic() + self.grace_s
+        for name in names:
+            proc = self.procs.get(name)
+            if proc is None:
+                continue
+            try:
+                proc.wait(timeout=max(deadline - time.monotonic(), 0.1))
+            except subprocess.TimeoutExpired:
+                log.warning("%s (pid %d) is wedged and did not stop on SIGTERM; killing it", name, proc.pid)
+                proc.kill()
+                proc.wait()
+
     def _stopped(self) -> frozenset[str]:
         return frozenset(n for n, p in self.procs.items() if p.poll() is None and process_state(p.pid) == "T")
 
@@ -284,9 +302,12 @@ class Launcher:
                 return
             time.sleep(0.05)
 
-    def _coordinator_result(self, path: Path) -> dict[str, Any] | None:
+    @staticmethod
+    def _read_result(fd: int) -> dict[str, Any] | None:
+        """The coordinator's result from the pipe (None if it wrote none: killed, crashed)."""
         try:
-            data = json.loads(path.read_text())
+            with os.fdopen(fd, "r") as fh:
+                data = json.loads(fh.read() or "null")
         except (OSError, ValueError):
             return None
         return data if isinstance(data, dict) else None
@@ -296,9 +317,8 @@ class Launcher:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         log_dir = self.out_dir / f"{self.sc.run_id}.logs"
         log_dir.mkdir(exist_ok=True)
-        result_json = log_dir / "coordinator-result.json"
-        result_json.unlink(missing_ok=True)
         self._remove_stale_recordings()
+        result_r, result_w = os.pipe()
         port = self.port or free_tcp_port()
         run_id = self.sc.run_id
         old_int = signal.getsignal(signal.SIGINT)
@@ -318,10 +338,13 @@ class Launcher:
                       "--log-level", self.log_level]
             coord_argv = ["-m", "thermalsim.services.coordinator", "--scenario", self.scenario_path,
                           "--run-id", run_id, "--endpoint", security.listen, "--log-level", self.log_level,
-                          "--result-json", str(result_json), *security.coordinator_args(), *self.coordinator_extra]
+                          "--result-fd", str(result_w), *security.coordinator_args(), *self.coordinator_extra]
             if not self.progress:
                 coord_argv.append("--no-progress")
-            coord = self._spawn(COORDINATOR, coord_argv, None)   # its progress bar goes to the terminal
+            # its progress bar goes to the terminal; its verdict comes back through the pipe
+            coord = self._spawn(COORDINATOR, coord_argv, None, pass_fds=(result_w,))
+            os.close(result_w)
+            result_w = -1
             _wait_port(port, 30.0, coord)
             for row in self.plan.rows:
                 argv = ["-m", row.module, *common, "--service", row.name, *security.service_args(row.name)]
@@ -342,16 +365,20 @@ class Launcher:
                         pass
                     break
                 time.sleep(0.1)
-            coordinator = self._coordinator_result(result_json)
+            coordinator = self._read_result(result_r)
+            result_r = -1
             stopped = self._stopped()
             blamed = [str(b) for b in (coordinator or {}).get("blamed") or ()]
             if blamed:                           # wedged or stopped: it will not stop by itself
-                self._signal(blamed, signal.SIGTERM)
+                self._stop_blamed(blamed)
             self._wait_services(SERVICE_EXIT_WAIT_S)
         except KeyboardInterrupt as exc:
             interrupted = f"interrupted ({exc})"
             log.warning("%s: stopping all processes", interrupted)
         finally:
+            for fd in (result_r, result_w):
+                if fd >= 0:
+                    os.close(fd)
             self.terminate_all()
             signal.signal(signal.SIGINT, old_int)
             signal.signal(signal.SIGTERM, old_term)
@@ -360,6 +387,7 @@ class Launcher:
         codes = {n: p.returncode for n, p in self.procs.items()}
         reasons = {n: r for n in codes if codes[n] not in (0, None) and n in self.logs
                    and (r := _last_error(self.logs[n])) is not None}
+        reasons.update({str(n): str(r) for n, r in ((coordinator or {}).get("fatal") or {}).items()})
         code, message, blamed_t = outcome(codes, coordinator, interrupted=interrupted, service_reasons=reasons,
                                           stopped=stopped, pid={n: p.pid for n, p in self.procs.items()})
         if code == 0 and not self.mcap_path.exists():

@@ -90,11 +90,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         from thermalsim.deploy.launch import Launcher
 
-        res = Launcher(sc, scenario_path, out_dir, progress=not args.no_progress, log_level=args.log_level).run()
+        res = Launcher(sc, scenario_path, out_dir, progress=not args.no_progress, log_level=args.log_level,
+                       tls=True if args.tls else None).run()
         if res.exit_code != 0:
             print(f"run failed: {res.message}", file=sys.stderr)
-            if res.mcap_path:
-                print(f"partial recording: {res.mcap_path}", file=sys.stderr)
+            if res.recording:
+                print(f"recording so far (incomplete): {res.recording}", file=sys.stderr)
+            print(f"service logs: {out_dir / (sc.run_id + '.logs')}", file=sys.stderr)
             return res.exit_code
         if res.mcap_path is None:
             print("run failed: no recording was written", file=sys.stderr)
@@ -195,6 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="scenario TOML path or bundled name (winter-day, summer-day, ...)")
     r.add_argument("--out", help="output folder (default: the scenario's [output] dir, 'runs')")
     r.add_argument("--in-process", action="store_true", help="run all services in this process (same results)")
+    r.add_argument("--tls", action="store_true",
+                   help="the router listens on TLS with a certificate made for the run (as [bus] tls = true; "
+                        "docs/security.md)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import resource
 import signal
 import sys
@@ -17,7 +18,6 @@ from pathlib import Path
 
 from thermalsim.building import ConfigError
 from thermalsim.exitcodes import ExitCode
-from thermalsim.outputs import OutputError, write_text
 from thermalsim.runtime.access import run_router_config, wire_limits
 from thermalsim.runtime.bus import SessionRefused, ZenohBus
 from thermalsim.runtime.certificates import tls_files_in
@@ -33,6 +33,14 @@ def _raise(signum: int, _frame: object) -> None:
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
+def _send_result(fd: int, result: dict[str, object]) -> None:
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(json.dumps(result))
+    except OSError as exc:          # the launcher is gone: nobody to tell
+        log.warning("could not hand the result to the launcher: %s", exc)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="thermalsim.services.coordinator", description="Run the ThermalSim coordinator.")
     p.add_argument("--scenario", required=True)
@@ -42,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dictionary", required=True, help="the run's user:password file (mode 0600)")
     p.add_argument("--tls-dir", help="listen on TLS with ca.pem, router.pem and router-key.pem from this folder")
     p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--result-json", help="write the run status here")
+    p.add_argument("--result-fd", type=int, help="write the run's status (JSON) to this inherited pipe "
+                                                 "(the launcher's; a file would fail on a full disk)")
     p.add_argument("--log-level", default="INFO")
     p.add_argument("--stall-timeout", type=float, default=600.0,
                    help="abort when no service completes a tick for this long [s] (a backstop: a service "
@@ -75,12 +84,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(ExitCode.INTERRUPTED)
     ru = resource.getrusage(resource.RUSAGE_SELF)
     log.info("CPU %.2f s user + %.2f s system (router included)", ru.ru_utime, ru.ru_stime)
-    if args.result_json:
-        try:
-            write_text(args.result_json, json.dumps({**result.__dict__, "cpu_s": ru.ru_utime + ru.ru_stime}))
-        except OutputError as exc:
-            print(f"coordinator: {exc}", file=sys.stderr)
-            return int(ExitCode.OUTPUT_ERROR)
+    if args.result_fd is not None:
+        _send_result(args.result_fd, {**result.__dict__, "cpu_s": ru.ru_utime + ru.ru_stime})
     if result.status != "complete":
         print(f"coordinator: run aborted: {result.reason}", file=sys.stderr)
         return int(ExitCode.FAULT)

@@ -67,6 +67,7 @@ class CoordinatorResult:
     loop_s: float = 0.0          # from the start of tick 0 to the last tick completed
     startup_s: float = 0.0       # from the router's start to every service ready
     blamed: list[str] = field(default_factory=list)    # the service(s) an abort names
+    fatal: dict[str, str] = field(default_factory=dict)  # what a service reported before it exited
 
 
 def progress_deadlines(plan: Plan, grace_s: float) -> dict[str, float]:
@@ -267,14 +268,16 @@ class Coordinator:
             self._control(n, "stop", "all ticks done")
             self._wait_exit(30.0)
             self._flush_reports()
-            return CoordinatorResult("complete", "", n, time.monotonic() - t0, loop_s, t_loop - t0)
+            return CoordinatorResult("complete", "", n, time.monotonic() - t0, loop_s, t_loop - t0,
+                                     fatal=dict(self.fatal))
         except RunAborted as exc:
             k = max(low + 1, 0)
             log.error("run aborted at tick %d: %s", k, exc)
             self._control(k, "abort", str(exc))
             self._wait_exit(15.0, ignore=exc.blamed)
             self._flush_reports()
-            return CoordinatorResult("aborted", str(exc), k, time.monotonic() - t0, blamed=list(exc.blamed))
+            return CoordinatorResult("aborted", str(exc), k, time.monotonic() - t0, blamed=list(exc.blamed),
+                                     fatal=dict(self.fatal))
         except KeyboardInterrupt as exc:
             self._control(max(low + 1, 0), "abort", f"interrupted ({exc})")
             self._wait_exit(10.0)
