@@ -31,8 +31,10 @@ def output_error(path: str | Path, exc: OSError) -> OutputError:
 
 
 def _reason(exc: OSError) -> str:
-    if exc.errno == errno.ENOSPC:
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
         return "no space left on the device"
+    if exc.errno == errno.EFBIG:
+        return "file size limit reached (the file cannot grow: ulimit -f or the file system's limit)"
     if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return "permission denied (or read-only file system)"
     if exc.errno in (errno.EEXIST, errno.ENOTDIR):
