@@ -187,25 +187,22 @@ def test_kill_9_of_the_coordinator_gives_a_clear_message_and_a_table_code(make_s
 
 def test_tls_through_the_real_launcher_gives_the_same_recording(make_scenario, tmp_path: Path) -> None:
     """``[bus] tls = true``: a run CA and router certificate are made for the run, the router
-    listens on tls/127.0.0.1, every service verifies it with the CA; same data as plain TCP."""
+    listens on tls/127.0.0.1 and every service verifies it with the CA; the recording is the
+    in-process run's, byte for byte in its data."""
     from thermalsim.recording.reader import read_recording
+    from thermalsim.runtime.inprocess import run_inprocess
 
-    plain = _scenario(make_scenario, "tls", hours=1.0)
-    secured = tmp_path / "tls-on.toml"
-    secured.write_text(plain.read_text().replace("[bus]\n", "[bus]\ntls = true\n"))
-    runs = {}
-    for label, path in (("tcp", plain), ("tls", secured)):
-        out = tmp_path / label
-        proc = _run_cli(path, out)
-        _, stderr = proc.communicate(timeout=120)
-        assert proc.returncode == 0, stderr[-3000:]
-        sc = load_scenario(path)
-        runs[label] = out / f"{sc.run_id}.mcap"
-        if label == "tls":
-            assert "on tls/127.0.0.1:" in stderr and "(TLS)" in stderr, stderr[-2000:]
-        assert not (out / f"{sc.run_id}.secrets").exists()
-    tcp, tls = load_run(runs["tcp"]), load_run(runs["tls"])
-    assert tcp.complete and tls.complete and tls.n_ticks == tcp.n_ticks == 120
-    assert (tls.power_kw == tcp.power_kw).all() and (tls.t_oc_c == tcp.t_oc_c).all()
-    topics = {k: sorted({m.topic for m in read_recording(p)[0]}) for k, p in runs.items()}
-    assert len(topics["tls"]) == len(topics["tcp"]) > 10
+    path = _scenario(make_scenario, "tls", hours=1.0, extra="tls = true\n")
+    sc = load_scenario(path)
+    assert sc.bus.tls
+    out = tmp_path / "tls"
+    proc = _run_cli(path, out)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr[-3000:]
+    assert "on tls/127.0.0.1:" in stderr and "(TLS)" in stderr, stderr[-2000:]
+    assert not (out / f"{sc.run_id}.secrets").exists(), "the run's keys and passwords outlived it"
+    reference = run_inprocess(sc, tmp_path / "inproc" / "run.mcap", progress=False)
+
+    def data(p: Path) -> list[tuple[str, int, bytes]]:
+        return [(m.topic, m.log_time_ns, m.data) for m in read_recording(p)[0]]
+    assert data(out / f"{sc.run_id}.mcap") == data(reference)
