@@ -145,6 +145,10 @@ class LpLayout:
     a_index: np.ndarray | None = None
     col_shift: np.ndarray | None = None       # new column i takes the old value at col_shift[i]
     row_shift: np.ndarray | None = None
+    entry_col: np.ndarray | None = None       # column of every matrix entry (column-wise order)
+    droppable_rows: np.ndarray | None = None  # comfort and room-limit rows (bool, n_rows): rows by need
+    slack_cols: np.ndarray | None = None      # slack columns of those rows (bool, n_cols)
+    _restrict_memo: tuple | None = None       # the last restriction's pattern (rows by need repeat)
 
     @classmethod
     def for_problem(cls, pb: MpcProblem, *, fan_tangent_rows: bool = False) -> "LpLayout":
@@ -216,6 +220,15 @@ class LpLayout:
         self.a_index = rows[order].astype(np.int32)
         counts = np.bincount(cols, minlength=self.n_cols)
         self.a_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self.entry_col = np.repeat(np.arange(self.n_cols), counts)
+        self.droppable_rows = np.zeros(self.n_rows, dtype=bool)
+        for name in ("cLo", "cHi", "lLo", "lHi"):
+            if name in self.rows:
+                self.droppable_rows[self.rows[name].ravel()] = True
+        self.slack_cols = np.zeros(self.n_cols, dtype=bool)
+        for name in ("scl", "sch", "sll", "slh", "sl"):
+            if name in self.cols:
+                self.slack_cols[self.cols[name].ravel()] = True
         pairs = cols.astype(np.int64) * self.n_rows + rows
         if np.unique(pairs).size != pairs.size:      # pragma: no cover - a layout bug, not an input error
             raise RuntimeError("duplicate (row, column) entries in the LP pattern")
@@ -238,6 +251,21 @@ class LpLayout:
     def shift_point(self, col_value: np.ndarray, row_value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """An LP point (column values, row activities) moved one step forward in time."""
         return col_value[self.col_shift], row_value[self.row_shift]
+
+    def shift_basis(self, col_status: np.ndarray, row_status: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A basis (HiGHS status codes) moved one step forward in time, as the next decision's start.
+
+        The states' first grid point is fixed (the measured initial state; the heater part 0), so
+        its column is made nonbasic: shifted, it would carry the status of the old second grid
+        point (basic), one basic variable per room and state block more than the dynamics rows
+        need, and HiGHS would start from a nearly singular basis (measured on a winter SA day: the
+        dual simplex failed on 62 of 144 first LPs with it, on 19 without)."""
+        col, row = self.shift_point(col_status, row_status)
+        col = col.copy()
+        for name in ("T", "H"):
+            if name in self.cols:
+                col[self.cols[name][:, 0]] = 0
+        return col, row
 
     @staticmethod
     def _allocate(blocks: list[tuple[str, tuple[int, ...]]], out: dict[str, np.ndarray]) -> int:
@@ -431,6 +459,46 @@ class LpLayout:
         assert self.a_start is not None and self.a_index is not None   # built with the layout
         return HighsLpArrays(offset=offset, col_cost=cost, col_lower=col_lo, col_upper=col_hi, row_lower=row_lo, row_upper=row_hi,
                              a_start=self.a_start, a_index=self.a_index, a_value=a_value)
+
+    def _entry_col(self, lp: "HighsLpArrays") -> np.ndarray:
+        """Column of every entry of ``lp``: the layout's pattern, unless ``lp`` has its own (an LP read
+        back from HiGHS lacks the entries HiGHS dropped as zeros)."""
+        if lp.a_start is self.a_start:
+            assert self.entry_col is not None        # set with the pattern
+            return self.entry_col
+        return np.repeat(np.arange(self.n_cols), np.diff(lp.a_start))
+
+    def activity(self, lp: "HighsLpArrays", col: np.ndarray) -> np.ndarray:
+        """Row activities A x of ``lp`` at the column values ``col`` (n_rows,)."""
+        return np.bincount(lp.a_index, weights=lp.a_value * col[self._entry_col(lp)], minlength=self.n_rows)
+
+    def restrict(self, lp: "HighsLpArrays", row_keep: np.ndarray) -> tuple[np.ndarray, "HighsLpArrays"]:
+        """The LP with only the rows ``row_keep`` (bool, n_rows) and without the slack columns that
+        appear in no kept row (docs/mpc.md §3, rows by need); returns (kept columns, the smaller LP).
+
+        A dropped slack column is 0 in the full LP's solution whenever the dropped rows hold there
+        (its cost is >= 0 and it enters no kept row), so the smaller LP's optimum is the full LP's
+        whenever its solution satisfies the dropped rows (``scp.ScpSolver`` checks that)."""
+        key = (id(lp.a_start), lp.a_index.size, row_keep.tobytes())
+        if self._restrict_memo is not None and self._restrict_memo[0] == key:
+            col_keep, entry_kept, a_start, a_index = self._restrict_memo[1]      # same rows, same pattern
+        else:
+            entry_col = self._entry_col(lp)
+            entry_kept = row_keep[lp.a_index]
+            assert self.slack_cols is not None
+            col_keep = ~self.slack_cols | (np.bincount(entry_col, weights=entry_kept, minlength=self.n_cols) > 0)
+            entry_kept &= col_keep[entry_col]
+            row_pos = np.cumsum(row_keep) - 1
+            counts = np.bincount(entry_col[entry_kept], minlength=self.n_cols)[col_keep]
+            a_start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+            a_index = row_pos[lp.a_index[entry_kept]].astype(np.int32)
+            if lp.a_start is self.a_start:
+                self._restrict_memo = (key, (col_keep, entry_kept, a_start, a_index))
+        sub = HighsLpArrays(offset=lp.offset, col_cost=lp.col_cost[col_keep], col_lower=lp.col_lower[col_keep],
+                            col_upper=lp.col_upper[col_keep], row_lower=lp.row_lower[row_keep],
+                            row_upper=lp.row_upper[row_keep], a_start=a_start, a_index=a_index,
+                            a_value=lp.a_value[entry_kept])
+        return col_keep, sub
 
     def v_column_entries(self, x: LpNumbers) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(rows, channel-flow column position (nc*H order), value) of every V entry: the V columns alone,

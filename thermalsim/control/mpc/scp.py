@@ -42,7 +42,7 @@ import numpy as np
 
 from thermalsim.control.mpc.dynamics import IntervalMap, interval_map, simulate
 from thermalsim.control.mpc.lp import FAN_TANGENTS_M3_S, HighsLpArrays, LpLayout, LpNumbers
-from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, StaticData, best_mixing, evaluate, static_data
+from thermalsim.control.mpc.problem import Evaluation, MpcProblem, Plan, StaticData, evaluate, static_data
 
 GUARD_STATUS = "wallclock-guard"
 
@@ -68,14 +68,28 @@ class ScpOptions:
     polish_first: bool = True          # exact fixed-flow LP at the start point
     soc_below_ratio: float = 0.75      # second-order correction when the ratio is below this
     soc: bool = True
-    certificate: bool = True           # skip LPs whose answer the reduced costs already give
+    # skip a trust-region LP whose predicted decrease the fixed-flow LP's reduced costs already bound below the
+    # tolerance; off: on closed-loop days it saved 0.03 LPs per decision and cost 2-3 % of the MPC's CPU
+    certificate: bool = False
     assembly: str = "numpy"            # "numpy" (lp.py) | "pyomo" (pyomo_model.py, the declared model)
     warm_basis: bool = True            # first LP from the basis of the warm start's primal point
     fan_tangent_rows: bool = False     # fan power as rows of tangents (previous model) instead of its linearisation
-    # LP kinds whose first LP starts from the previous decision's basis of that kind, shifted: the fixed-flow
-    # LP only (the last trust-region LP of a decision has a small radius, its basis fits the next first
-    # one badly: 2x the simplex iterations for SA in winter, measured on a closed-loop day)
-    carry_bases: tuple[str, ...] = ("polish",)
+    # LP kinds whose first LP starts from the previous decision's basis of that kind, shifted (HiGHS's own
+    # basis, the fixed initial state nonbasic: LpLayout.shift_basis). Both kinds: on closed-loop days the
+    # trust-region LP's carried basis cut NS simplex iterations 184 -> 34 per decision (with a basis read
+    # off the values, and the initial state left basic, it had doubled SA's instead)
+    carry_bases: tuple[str, ...] = ("polish", "tr")
+    # simplex variant of the fixed-flow LP: "auto" = primal when the SPOT heater is in the LP (SA in
+    # winter: the shifted basis there is closer to primal than to dual feasibility; 1,646 -> 835
+    # simplex iterations per decision on a closed-loop day), dual otherwise; "dual" | "primal"
+    polish_simplex: str = "auto"
+    # rows by need: comfort and room-limit rows farther than this from both bounds at the LP's
+    # linearisation point are left out; the solution is checked against them and any it violates are
+    # added and the LP solved again, so the optimum VALUE is the full LP's [K]; <= 0 hands HiGHS every
+    # row. Off by default: where the LP optimum is not unique HiGHS returns another optimal vertex and
+    # the closed loop follows another path (docs/mpc.md §3); 3 K cuts 20/50-room decisions by a quarter
+    lp_row_margin_k: float = 0.0
+    carry_true_basis: bool = True          # carry HiGHS's basis (else one read off the solution's values)
 
 
 @dataclass
@@ -90,6 +104,7 @@ class ScpResult:
     cpu_s: float
     highs_s: float
     lps_skipped: int = 0               # LPs not solved because their answer was known
+    highs_run_cpu_s: float = 0.0       # CPU time inside HiGHS's run() alone (diagnostics: the rest is Python)
     history: list[float] = field(default_factory=list)
     #: the basis of the last LP of each kind ("polish", "tr") as status codes of (columns, rows),
     #: the warm start of the next decision's first LP of that kind (``solve(..., previous_lp=...)``)
@@ -121,9 +136,10 @@ class Iterate:
 
 @dataclass
 class LpSolution:
-    """One LP's result. The primal values are read at once; duals and row activities only when
-    asked for (reading a HiGHS solution vector into numpy costs ~0.1 ms per 1,000 entries), which
-    is valid until the next LP on the same HiGHS instance."""
+    """One LP's result, in the full LP's column and row order (``LpLayout``) whatever rows HiGHS
+    was given (rows by need). The primal values are read at once; duals and row activities only
+    when asked for (reading a HiGHS solution vector into numpy costs ~0.1 ms per 1,000 entries),
+    which is valid until the next LP on the same HiGHS instance."""
 
     ok: bool
     status: str
@@ -132,19 +148,49 @@ class LpSolution:
     simplex_iterations: int
     seconds: float
     numbers: LpNumbers
-    _solution: Any = None
+    _highs: Any = None                      # the instance that solved it (duals are read from it on demand)
+    _generation: int = -1                   # that instance's LP count when this LP was solved
+    _copied: Any = None                     # HiGHS's solution copied at solve time (duals needed later)
+    _row_keep: np.ndarray | None = None     # rows HiGHS had (None: all)
+    _col_keep: np.ndarray | None = None
+    _row_value: np.ndarray | None = None    # full activities, if computed
+    _lp: HighsLpArrays | None = None        # the full LP
+    _layout: LpLayout | None = None
+
+    def _solved(self) -> Any:
+        """HiGHS's solution of this LP (copied out only when duals are asked for: ~0.3 ms)."""
+        if self._copied is not None:
+            return self._copied
+        hs, generation = self._highs
+        if generation[0] != self._generation:     # pragma: no cover - a solver bug, not an input error
+            raise RuntimeError("LP duals asked for after another LP was solved on the same HiGHS instance")
+        return hs.getSolution()
 
     @property
     def row_value(self) -> np.ndarray:
-        return np.asarray(self._solution.row_value)
+        if self._row_value is None:
+            assert self._layout is not None and self._lp is not None   # set with _row_keep
+            self._row_value = self._layout.activity(self._lp, self.col)
+        return self._row_value
 
     @property
     def row_dual(self) -> np.ndarray:
-        return np.asarray(self._solution.row_dual)
+        y = np.asarray(self._solved().row_dual)
+        if self._row_keep is None:
+            return y
+        out = np.zeros(self._row_keep.size)        # a dropped row does not bind: dual 0
+        out[self._row_keep] = y
+        return out
 
     @property
     def col_dual(self) -> np.ndarray:
-        return np.asarray(self._solution.col_dual)
+        d = np.asarray(self._solved().col_dual)
+        if self._col_keep is None:
+            return d
+        assert self._lp is not None                # set with _col_keep
+        out = self._lp.col_cost.copy()             # a dropped slack column enters only dropped rows
+        out[self._col_keep] = d
+        return out
 
 
 class ScpSolver:
@@ -166,13 +212,25 @@ class ScpSolver:
         # one HiGHS instance per LP kind, so that each keeps its own model and basis: a trust-region LP
         # re-solved at the same iterate (after a rejected step) is a bounds-only change there
         self.highs_by_kind = {kind: self._new_highs() for kind in ("polish", "tr")}
+        if self.opt.polish_simplex not in ("auto", "dual", "primal"):
+            raise ValueError(f"ScpOptions.polish_simplex must be 'auto', 'dual' or 'primal', got {self.opt.polish_simplex!r}")
+        if self.opt.polish_simplex == "primal" or (self.opt.polish_simplex == "auto" and self.layout.heater):
+            self.highs_by_kind["polish"].setOptionValue("simplex_strategy", 4)       # primal simplex
         self.highs = self.highs_by_kind["tr"]
-        self._loaded: dict[str, tuple[int, HighsLpArrays]] = {}      # kind -> (iterate serial, its LP)
+        # kind -> (iterate serial, its LP, the rows and columns HiGHS has of it, its result)
+        self._loaded: dict[str, tuple[int, HighsLpArrays, np.ndarray, np.ndarray, LpSolution]] = {}
+        self._loaded_cols: dict[int, np.ndarray] = {}                          # id(Highs) -> columns HiGHS has
+        self._generation = {id(hs): [0] for hs in self.highs_by_kind.values()}  # LPs solved per instance
         self._serial = 0
-        self._status_lut = [highspy.HighsBasisStatus(i) for i in range(5)]
+        self._status_lut = np.array([highspy.HighsBasisStatus(i) for i in range(5)], dtype=object)
         self._continuous = np.zeros(self.layout.n_cols, dtype=np.int32)   # integrality: all continuous
         self.build_s = time.perf_counter() - t0
         self.trace: list | None = None
+        self._numbers_memo: tuple[int, float | None, LpNumbers] | None = None
+        self._run_cpu = 0.0
+        self._comfort_of: StaticData | None = None       # the decision whose comfort-row numbers are in _comfort
+        self._comfort: tuple = ()
+        self.slack_basis_retries = 0      # LPs re-solved from the slack basis after numerical trouble (diagnostics)
 
     def _new_highs(self) -> highspy.Highs:
         hs = highspy.Highs()
@@ -192,20 +250,33 @@ class ScpSolver:
 
     # ------------------------------------------------------------------ iterates
     def _iterate(self, pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
-                 reseat_u: bool = True) -> Iterate:
+                 reseat_u: bool = True, interval: IntervalMap | None = None) -> Iterate:
+        """The iterate of controls (v, u, s) on the true model; ``interval``: the composed map at these
+        flows if already known (a fixed-flow LP's result has the flows of its linearisation point)."""
         v = np.asarray(v, float)
-        v_room = v[sd.room_channel] * sd.room_share[:, None]
-        mp = interval_map(v_room, sd.t_out_c[None, :], sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
-                          single_region=pb.single_region)
+        if interval is None:
+            v_room = v[sd.room_channel] * sd.room_share[:, None]
+            interval = interval_map(v_room, sd.t_out_c[None, :], sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
+                                    single_region=pb.single_region)
+        mp = interval
         u = np.asarray(u, float)
         s = np.asarray(s, float)
+        t0, d0 = np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float)
+        states = simulate(t0, d0, None, u, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,  # type: ignore[arg-type]  # flows come with `interval`
+                          single_region=pb.single_region, interval=mp)
         if reseat_u:
-            u = free_u_where_no_flow(pb, sd, v, u, s, mp)
-        ev = evaluate(pb, Plan(v, u, s), static=sd, interval=mp)
-        t_ret = 0.5 * (ev.t_c[:, :-1] + ev.t_c[:, 1:]).mean(axis=0)
-        _, t_mx = best_mixing(pb, u, t_ret, sd.t_out_c)
+            u_new = free_u_where_no_flow(pb, sd, v, u, s, mp, t_c=states[0])
+            # u enters the states only through g_u, which is exactly 0 where no flow: re-simulate only
+            # if a re-seated interval carries a (tiny) flow
+            if u_new is not u and np.any(v.sum(axis=0)[u_new != u] != 0.0):
+                states = simulate(t0, d0, None, u_new, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub,  # type: ignore[arg-type]  # flows come with `interval`
+                                  tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+            u = u_new
+        ev = evaluate(pb, Plan(v, u, s), static=sd, interval=mp, states=states)
         self._serial += 1
-        return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=t_mx, ev=ev, interval=mp, serial=self._serial)
+        assert ev.mixed_air_c is not None          # the true model always reports mixed air
+        return Iterate(v=v, u=u, s=s, t=ev.t_c, d=ev.delta_k, mx=ev.mixed_air_c, ev=ev, interval=mp,
+                       serial=self._serial)
 
     def _start(self, pb: MpcProblem, sd: StaticData, warm: Plan | None) -> Iterate:
         if warm is None:
@@ -226,6 +297,14 @@ class ScpSolver:
     def numbers(self, pb: MpcProblem, sd: StaticData, it: Iterate, radius: float | None) -> LpNumbers:
         """Every number of the LP linearised at ``it``: trust region ``radius`` [m^3/s], or the
         fixed-flow (polish) LP for ``radius=None``."""
+        memo = self._numbers_memo
+        if memo is not None and memo[0] == it.serial and memo[1] == radius:
+            return memo[2]            # the certificate and the trust-region LP at one iterate share them
+        x = self._numbers(pb, sd, it, radius)
+        self._numbers_memo = (it.serial, radius, x)
+        return x
+
+    def _numbers(self, pb: MpcProblem, sd: StaticData, it: Iterate, radius: float | None) -> LpNumbers:
         lay = self.layout
         n, h = pb.n_rooms, pb.horizon
         mp = it.interval
@@ -234,8 +313,7 @@ class ScpSolver:
         g_v = d_dv * sd.room_share[:, None]
         delta0 = sd.delta_free_k
         rhs = mp.c - g_v * it.v[sd.room_channel] + mp.psi * delta0[:, :-1]
-        t_ret = 0.5 * (it.t[:, :-1] + it.t[:, 1:]).mean(axis=0)
-        sig = np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
+        sig = mixing_sign(it, sd)
         v_tot = it.v.sum(axis=0)
         u_lo = np.full(h, pb.supply_temp_min_c)
         u_hi = np.full(h, pb.supply_temp_max_c)
@@ -262,10 +340,14 @@ class ScpSolver:
         v_tan = np.empty((h, len(FAN_TANGENTS_M3_S) + 1))
         v_tan[:, :-1] = FAN_TANGENTS_M3_S
         v_tan[:, -1] = v_tot
-        limit_lo = pb.room_temp_min_c + np.maximum(0.0, -delta0[:, 1:])
-        limit_hi = pb.room_temp_max_c - np.maximum(0.0, delta0[:, 1:])
-        comfort = comfort_rows(lay, sd, limit_lo, limit_hi, penalty_comfort=pb.penalty_comfort_kwh_per_k,
-                               penalty_limits=pb.penalty_limits_kwh_per_k)
+        if self._comfort_of is not sd:      # the comfort and limit rows' numbers depend on the decision only
+            limit_lo = pb.room_temp_min_c + np.maximum(0.0, -delta0[:, 1:])
+            limit_hi = pb.room_temp_max_c - np.maximum(0.0, delta0[:, 1:])
+            self._comfort = (limit_lo, limit_hi, comfort_rows(lay, sd, limit_lo, limit_hi,
+                                                              penalty_comfort=pb.penalty_comfort_kwh_per_k,
+                                                              penalty_limits=pb.penalty_limits_kwh_per_k))
+            self._comfort_of = sd
+        limit_lo, limit_hi, comfort = self._comfort
         return LpNumbers(
             phi=mp.phi, psi=mp.psi, g_u=mp.g_u, g_s=mp.g_s, g_v=g_v, rhs_dyn=rhs, b_n=mp.b_n, l_s=mp.l_s,
             t0_c=np.asarray(pb.t0_c, float), v_lo=v_lo, v_hi=v_hi, u_lo=u_lo, u_hi=u_hi, m_lo=m_lo, m_hi=m_hi,
@@ -285,49 +367,121 @@ class ScpSolver:
         return self.layout.assemble(x)
 
     # ------------------------------------------------------------------ LP solve
-    def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays | None, x: LpNumbers, basis: Any) -> LpSolution:
-        """Pass ``lp`` to ``hs`` (or, for ``lp=None``, only the new flow, u and m bounds of ``x``: the
-        rest of the model in ``hs`` is unchanged) and solve it from ``basis`` (None: the basis in ``hs``)."""
+    def _near_rows(self, lp: HighsLpArrays, act: np.ndarray) -> np.ndarray:
+        """Rows HiGHS gets for an LP whose rows have activities ``act`` at its linearisation point:
+        every row except the comfort and room-limit rows farther than ``lp_row_margin_k`` from both
+        of their bounds there (docs/mpc.md §3, rows by need)."""
+        margin = self.opt.lp_row_margin_k
+        lay = self.layout
+        if margin is None or margin <= 0.0:
+            return np.ones(lay.n_rows, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            near = (act - lp.row_lower <= margin) | (lp.row_upper - act <= margin)
+        assert lay.droppable_rows is not None
+        return near | ~lay.droppable_rows
+
+    def _full_status(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, col_keep: np.ndarray,
+                     col: np.ndarray, act: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Status codes of the full LP ``lp`` from the basis in ``hs`` of that LP restricted to
+        ``row_keep``/``col_keep``, whose solution has the column values ``col`` and row activities
+        ``act``: HiGHS's basic variables basic, every nonbasic one at its nearer bound, dropped rows
+        basic (they do not bind), dropped slack columns at their lower bound 0. (Reading HiGHS's basic
+        variables costs ~0.1 ms; its basis status lists cost ~1 ms per 10,000 entries to convert.)"""
+        basic = np.asarray(hs.getBasicVariables()[1], dtype=np.int64)  # type: ignore[attr-defined]  # present in highspy, absent from its stubs
+        cs = _nonbasic_status(col, lp.col_lower, lp.col_upper)
+        rs = _nonbasic_status(act, lp.row_lower, lp.row_upper)
+        cs[~col_keep] = 0
+        rs[~row_keep] = 1
+        cs[np.flatnonzero(col_keep)[basic[basic >= 0]]] = 1
+        rs[np.flatnonzero(row_keep)[-1 - basic[basic < 0]]] = 1
+        return cs, rs
+
+    def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, x: LpNumbers,
+                  basis: object | tuple[np.ndarray, np.ndarray] | None, *, bounds_only: bool = False,
+                  keep_duals: bool = False) -> tuple[LpSolution, np.ndarray, np.ndarray]:
+        """Solve ``lp`` with the rows ``row_keep`` in ``hs`` from ``basis`` (a HiGHS basis of that
+        restricted LP, full status codes, or None: the slack basis, or with ``bounds_only`` the basis
+        in ``hs``, whose model is ``lp`` at the same rows but for the flow, u and m bounds).
+
+        Rows by need: if the solution violates a dropped row (by more than 1e-9), that row and every
+        dropped row within the margin at the solution are added and the LP is solved again from the
+        basis reached (counted in the LP's simplex iterations); so the result is always an optimum of
+        the full LP. Returns the solution and the rows and columns HiGHS had at the end."""
         t0 = time.perf_counter()
-        if lp is None:
-            c = self.layout.cols
-            for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
-                idx = c[name].ravel().astype(np.int32)
-                hs.changeColsBounds(idx.size, idx, np.ascontiguousarray(lo, float).ravel(),
-                                    np.ascontiguousarray(hi, float).ravel())
-        else:
-            hs.passModel(self.layout.n_cols, self.layout.n_rows, int(lp.a_index.size), 1, 1, lp.offset,
-                         lp.col_cost, lp.col_lower, lp.col_upper, lp.row_lower, lp.row_upper,
-                         lp.a_start, lp.a_index, lp.a_value, self._continuous)
-            if basis is not None:
-                hs.setBasis(basis)
-        hs.run()
-        st = hs.getModelStatus()
-        info = hs.getInfo()
-        its = int(info.simplex_iteration_count)
-        ok = st == highspy.HighsModelStatus.kOptimal
-        if not ok:
-            # numerical trouble from the start basis: solve once more from the slack basis
-            hs.clearSolver()
+        lay = self.layout
+        its = 0
+        col_keep = np.ones(lay.n_cols, dtype=bool)
+        while True:
+            if bounds_only:
+                col_pos = np.cumsum(self._loaded_cols[id(hs)]) - 1
+                col_keep = self._loaded_cols[id(hs)]
+                for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
+                    idx = col_pos[lay.cols[name].ravel()].astype(np.int32)
+                    hs.changeColsBounds(idx.size, idx, np.ascontiguousarray(lo, float).ravel(),
+                                        np.ascontiguousarray(hi, float).ravel())
+            else:
+                if row_keep.all():
+                    col_keep, sub = np.ones(lay.n_cols, dtype=bool), lp
+                else:
+                    col_keep, sub = lay.restrict(lp, row_keep)
+                hs.passModel(sub.col_cost.size, sub.row_lower.size, int(sub.a_index.size), 1, 1, sub.offset,
+                             sub.col_cost, sub.col_lower, sub.col_upper, sub.row_lower, sub.row_upper,
+                             sub.a_start, sub.a_index, sub.a_value, self._continuous[:sub.col_cost.size])
+                if isinstance(basis, tuple):
+                    basis = self._basis(basis[0][col_keep], basis[1][row_keep])
+                if basis is not None:
+                    hs.setBasis(basis)  # type: ignore[call-overload]  # a HighsBasis, or a status pair handled above
+                self._loaded_cols[id(hs)] = col_keep
+            c_run = time.process_time()
             hs.run()
+            self._run_cpu += time.process_time() - c_run
             st = hs.getModelStatus()
             info = hs.getInfo()
             its += int(info.simplex_iteration_count)
             ok = st == highspy.HighsModelStatus.kOptimal
-        dt = time.perf_counter() - t0
-        if not ok:
-            return LpSolution(False, str(st), np.inf, np.zeros(0), its, dt, x)
-        sol = hs.getSolution()
-        return LpSolution(True, str(st), float(info.objective_function_value), np.asarray(sol.col_value), its, dt, x,
-                          _solution=sol)
+            if not ok:
+                # numerical trouble from the start basis: solve once more from the slack basis
+                self.slack_basis_retries += 1
+                hs.clearSolver()
+                c_run = time.process_time()
+                hs.run()
+                self._run_cpu += time.process_time() - c_run
+                st = hs.getModelStatus()
+                info = hs.getInfo()
+                its += int(info.simplex_iteration_count)
+                ok = st == highspy.HighsModelStatus.kOptimal
+            if not ok:
+                return LpSolution(False, str(st), np.inf, np.zeros(0), its, time.perf_counter() - t0, x), row_keep, col_keep
+            generation = self._generation.setdefault(id(hs), [0])
+            generation[0] += 1
+            duals = hs.getSolution() if keep_duals else None
+            col = np.zeros(lay.n_cols)
+            col[col_keep] = np.fromiter(hs.allVariableValues(), dtype=float, count=int(col_keep.sum()))
+            if row_keep.all():
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x,
+                                 _highs=(hs, generation), _generation=generation[0], _lp=lp, _layout=lay,
+                                 _copied=duals)
+                break
+            act = lay.activity(lp, col)
+            with np.errstate(invalid="ignore"):
+                violated = ~row_keep & ((act < lp.row_lower - 1e-9) | (act > lp.row_upper + 1e-9))
+            if not violated.any():
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x,
+                                 _highs=(hs, generation), _generation=generation[0], _copied=duals, _row_keep=row_keep, _col_keep=col_keep, _row_value=act, _lp=lp, _layout=lay)
+                break
+            basis = self._full_status(hs, lp, row_keep, col_keep, col, act)
+            row_keep = row_keep | violated | self._near_rows(lp, act)
+            bounds_only = False
+        res.seconds = time.perf_counter() - t0
+        return res, row_keep, col_keep
 
-    def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> Any:
+    def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
         """An alien start basis from status codes (``_status``); HiGHS completes and repairs it
         (a basis read off a point has the wrong number of basic variables where it is degenerate)."""
         b = highspy.HighsBasis()
         lut = self._status_lut
-        b.col_status = [lut[i] for i in col_status.tolist()]
-        b.row_status = [lut[i] for i in row_status.tolist()]
+        b.col_status = lut[col_status].tolist()
+        b.row_status = lut[row_status].tolist()
         b.valid = True
         b.alien = True
         return b
@@ -362,9 +516,10 @@ class ScpSolver:
         history = [it.merit]
         n_lp = n_simplex = n_skipped = 0
         highs_s = 0.0
+        self._run_cpu = 0.0
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
-        last_basis: Any = None
-        carried = {k: self.layout.shift_point(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
+        last_basis: tuple[object, tuple] | None = None   # HiGHS basis of the last LP, and (Highs, LP, rows, columns, result)
+        carried = {k: self.layout.shift_basis(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
         radius = o.radius_init
@@ -386,39 +541,55 @@ class ScpSolver:
             """Solve one LP of ``kind`` ("polish": flows fixed, "tr": trust region) linearised at ``at``,
             from the best start: the last basis of that kind in this solve, else the previous
             decision's LP of that kind shifted, else the last basis of any kind, else the basis of the
-            iterate's own point. At the iterate already loaded, only the bounds change."""
+            iterate's own point. At the iterate already loaded, only the bounds change. HiGHS gets the
+            rows near their bounds at the iterate, and every row the start basis had (rows by need)."""
             nonlocal n_lp, n_simplex, highs_s, last_basis
             hs = self.highs_by_kind[kind]
             loaded = self._loaded.get(kind)
-            if loaded is not None and loaded[0] == at.serial and kind in bases:
-                lp = loaded[1]
+            c0 = time.process_time()
+            bounds_only = loaded is not None and loaded[0] == at.serial and kind in bases
+            if bounds_only:
+                assert loaded is not None
+                lp, keep = loaded[1], loaded[2]
                 c = self.layout.cols
                 for name, lo, hi in (("V", x.v_lo, x.v_hi), ("u", x.u_lo, x.u_hi), ("m", x.m_lo, x.m_hi)):
                     lp.col_lower[c[name]], lp.col_upper[c[name]] = lo, hi
-                passed = None
-                start = None
+                start: object | tuple[np.ndarray, np.ndarray] | None = None
             else:
-                lp = passed = self.lp_arrays(x)
-                start = hs.getBasis() if kind in bases else None
-                if start is None and kind in carried and kind in o.carry_bases:
-                    start = self._basis(*carried.pop(kind))
-                if start is None:
-                    start = last_basis
-                if start is None and o.warm_basis:
-                    col, act = primal_point(self.layout, at, x, lp, sd.delta_free_k)
-                    start = self._basis(_status(col, lp.col_lower, lp.col_upper), _status(act, lp.row_lower, lp.row_upper))
-            c0 = time.process_time()
-            res = self._solve_lp(hs, passed, x, start)
-            self._loaded[kind] = (at.serial, lp)
+                lp = self.lp_arrays(x)
+                col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
+                act = self.layout.activity(lp, col_pt)          # slacks 0: a row's distance from its bounds
+                keep = self._near_rows(lp, act)
+                start, start_from = None, None
+                if kind in bases:
+                    assert loaded is not None                   # a kind solved in this solve is loaded
+                    start, start_from = hs.getBasis(), (hs, loaded[1], loaded[2], loaded[3], loaded[4])
+                elif kind in carried and kind in o.carry_bases:
+                    start = carried.pop(kind)
+                elif last_basis is not None:
+                    start, start_from = last_basis
+                elif o.warm_basis:
+                    col, act_pt = primal_point(self.layout, at, x, lp, sd.delta_free_k)
+                    start = (_status(col, lp.col_lower, lp.col_upper), _status(act_pt, lp.row_lower, lp.row_upper))
+                if start_from is not None:
+                    from_hs, from_lp, from_keep, from_cols, from_res = start_from
+                    grown = keep | from_keep
+                    if not np.array_equal(grown, from_keep):      # the start basis's LP had other rows
+                        start = self._full_status(from_hs, from_lp, from_keep, from_cols, from_res.col,
+                                                  from_res.row_value)
+                    keep = grown
+            res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only,
+                                             keep_duals=kind == "polish" and o.certificate)
+            self._loaded[kind] = (at.serial, lp, keep, cols, res)
             if self.trace is not None:
-                self.trace.append((n_lp, kind + ("-bounds" if passed is None else ""), res.simplex_iterations,
+                self.trace.append((n_lp, kind + ("-bounds" if bounds_only else ""), res.simplex_iterations,
                                    time.process_time() - c0, res.status))
             n_lp += 1
             n_simplex += res.simplex_iterations
             highs_s += res.seconds
             if res.ok:
                 bases[kind] = True
-                last_basis = hs.getBasis()
+                last_basis = (hs.getBasis(), (hs, lp, keep, cols, res))
                 if kind in o.carry_bases:
                     last_lp[kind] = (res, lp)
             return res
@@ -430,7 +601,7 @@ class ScpSolver:
             if not res.ok:
                 return at, None
             sol = self._read(res)
-            cand = self._iterate(pb, sd, at.v, sol["u"], sol["s"])
+            cand = self._iterate(pb, sd, at.v, sol["u"], sol["s"], interval=at.interval)
             if cand.merit <= bound + 1e-9 * max(1.0, abs(bound)):
                 return cand, res
             return at, None
@@ -505,18 +676,28 @@ class ScpSolver:
                 break
         if o.polish and not status.startswith("solver-error") and status not in (GUARD_STATUS, "lp-limit"):
             known = polish_known or (last_polish is not None and
-                                     np.array_equal(self.numbers(pb, sd, it, None).sig, last_polish.numbers.sig))
+                                     np.array_equal(mixing_sign(it, sd), last_polish.numbers.sig))
             if known:
                 n_skipped += 1
             elif guard() is None:
                 it, _ = polish(it, it.merit)
                 history.append(it.merit)
         plan = Plan(it.v, it.u, it.s, recirc=it.ev.recirc, fan_effect_pmv=it.ev.fan_effect_pmv)
-        points = {kind: (_status(res.col, lp.col_lower, lp.col_upper), _status(res.row_value, lp.row_lower, lp.row_upper))
-                  for kind, (res, lp) in last_lp.items()}
+        if o.carry_true_basis:
+            # the HiGHS basis of the last LP of each carried kind (still loaded in its instance)
+            points = {}
+            for kind, (res, lp) in last_lp.items():
+                loaded = self._loaded[kind]
+                if loaded[4] is res:       # the instance of that kind still holds this LP
+                    points[kind] = self._full_status(self.highs_by_kind[kind], lp, loaded[2], loaded[3], res.col,
+                                                     res.row_value)
+        else:
+            points = {kind: (_status(res.col, lp.col_lower, lp.col_upper), _status(res.row_value, lp.row_lower, lp.row_upper))
+                      for kind, (res, lp) in last_lp.items()}
         return ScpResult(plan=plan, evaluation=it.ev, status=status, iterations=max(k_it, 0), lp_solves=n_lp,
                          simplex_iterations=n_simplex, wall_s=time.perf_counter() - t_start,
                          cpu_s=time.process_time() - c_start, highs_s=highs_s, lps_skipped=n_skipped, history=history,
+                         highs_run_cpu_s=self._run_cpu,
                          lp_points=points)
 
     def _read(self, res: LpSolution) -> dict[str, np.ndarray]:
@@ -529,7 +710,7 @@ class ScpSolver:
 
 # ---------------------------------------------------------------------- helpers (pure)
 def comfort_rows(lay: LpLayout, sd: StaticData, limit_lo: np.ndarray, limit_hi: np.ndarray, *,
-                 penalty_comfort: float, penalty_limits: float) -> dict[str, Any]:
+                 penalty_comfort: float, penalty_limits: float) -> dict[str, object]:
     """Right-hand sides (Delta^0 moved in), slack bounds and slack costs of the comfort rows of ``lay``.
 
     ``limit_lo``/``limit_hi`` (n, H): rhs of the room limits at grid points 1..H.
@@ -583,11 +764,10 @@ def comfort_rows(lay: LpLayout, sd: StaticData, limit_lo: np.ndarray, limit_hi: 
     return out
 
 
-def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
-                 delta_free_k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every column's value at iterate ``it`` in the LP ``x`` (states, coil and fan power, slacks at
-    the violations) and every row's activity: the LP point of the iterate."""
-    c, r = lay.cols, lay.rows
+def structural_point(lay: LpLayout, it: Iterate, x: LpNumbers, delta_free_k: np.ndarray) -> np.ndarray:
+    """Every column's value at iterate ``it`` in the LP ``x`` except the slacks (0): states, heater
+    part of Delta, controls clipped into their LP bounds, coil and fan power."""
+    c = lay.cols
     col = np.zeros(lay.n_cols)
     col[c["T"]] = it.t
     if lay.heater:
@@ -603,12 +783,16 @@ def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
         col[c["pf"]] = x.k_fan * vbar ** 2
     if lay.fan:
         col[c["w"]] = np.clip(it.ev.fan_effect_pmv, 0.0, x.fan_ub)
-    entry_col = np.repeat(np.arange(lay.n_cols), np.diff(lp.a_start))
+    return col
 
-    def activity() -> np.ndarray:
-        return np.bincount(lp.a_index, weights=lp.a_value * col[entry_col], minlength=lay.n_rows)
 
-    act = activity()                              # slacks still 0: the rows' violations give them
+def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
+                 delta_free_k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every column's value at iterate ``it`` in the LP ``x`` (states, coil and fan power, slacks at
+    the violations) and every row's activity: the LP point of the iterate."""
+    c, r = lay.cols, lay.rows
+    col = structural_point(lay, it, x, delta_free_k)
+    act = lay.activity(lp, col)                   # slacks still 0: the rows' violations give them
     with np.errstate(invalid="ignore"):
         short_lo = np.nan_to_num(np.maximum(0.0, lp.row_lower[r["cLo"]] - act[r["cLo"]]), posinf=0.0)
         short_hi = np.nan_to_num(np.maximum(0.0, act[r["cHi"]] - lp.row_upper[r["cHi"]]), posinf=0.0)
@@ -621,7 +805,7 @@ def primal_point(lay: LpLayout, it: Iterate, x: LpNumbers, lp: HighsLpArrays,
             col[c["scl"]], col[c["sch"]] = short_lo, short_hi
             col[c["sl"]] = np.maximum.reduce([lp.row_lower[r["lLo"]] - act[r["lLo"]],
                                               act[r["lHi"]] - lp.row_upper[r["lHi"]], np.zeros(r["lLo"].shape)])
-    return col, activity()
+    return col, lay.activity(lp, col)
 
 
 def _trust_bounds_binding(pb: MpcProblem, x: LpNumbers, sol: dict[str, np.ndarray], col_dual: np.ndarray,
@@ -642,6 +826,16 @@ def _trust_bounds_binding(pb: MpcProblem, x: LpNumbers, sol: dict[str, np.ndarra
                 or np.any(dm & (x.m_hi < 60.0 - tol) & (m >= x.m_hi - tol)))
 
 
+def _nonbasic_status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """HiGHS status codes of nonbasic variables at ``value``: 2 at (nearer to) a finite upper bound,
+    0 at the lower one, 3 (zero) for a free variable."""
+    with np.errstate(invalid="ignore"):
+        upper_nearer = np.isfinite(upper) & (~np.isfinite(lower) | (np.abs(value - upper) < np.abs(value - lower)))
+    out = np.where(upper_nearer, 2, 0)
+    out[~np.isfinite(lower) & ~np.isfinite(upper)] = 3
+    return out.astype(np.int64)
+
+
 def _status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-7) -> np.ndarray:
     """HiGHS basis status codes: 0 at lower, 2 at upper, 1 basic (free or strictly between)."""
     at_lo = np.isfinite(lower) & (np.abs(value - lower) <= tol * np.maximum(1.0, np.abs(lower)))
@@ -652,8 +846,15 @@ def _status(value: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float 
     return out
 
 
+def mixing_sign(it: Iterate, sd: StaticData) -> np.ndarray:
+    """(H,) sign of T_ret - T_ex at the iterate: which side of the outdoor air the mixed-air segment
+    lies (docs/mpc.md §2, recirculation), +1 where T_ret >= T_ex."""
+    t_ret = 0.5 * (it.t[:, :-1] + it.t[:, 1:]).mean(axis=0)
+    return np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
+
+
 def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
-                         mp: IntervalMap) -> np.ndarray:
+                         mp: IntervalMap, t_c: np.ndarray | None = None) -> np.ndarray:
     """Re-seat u of every hour block without any flow where a flow would be useful (docs/mpc.md §3 step 2).
 
     Where V = 0 the value of u changes nothing, but it sets the LP's linearisation: the flow's
@@ -664,6 +865,10 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
 
     * rooms below the lower edge of their comfort band (heating): u = u_max;
     * otherwise (cooling): u = T_ex if the outdoor air is cooler than the rooms (free cooling), else u_min.
+
+    ``t_c``: the room temperatures (n, H+1) of the plan if already simulated (u changes nothing
+    where there is no flow, so they are those of the returned plan too). Returns ``u`` itself
+    (the same object) when nothing is re-seated.
     """
     vt = np.asarray(v, float).sum(axis=0)
     nb = sd.new_block.copy()
@@ -677,8 +882,10 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
     if not empty:
         return u
     u = u.copy()
-    t, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
-                    sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+    if t_c is None:
+        t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
+                          sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+    t = t_c
     t_low = float(np.mean(pb.t_low_c))
     for b in empty:
         ks = np.flatnonzero(block == b)
