@@ -121,7 +121,7 @@ def test_a_wedged_service_is_named_within_5_s_of_its_deadline(make_scenario, tmp
     m = re.search(r"(\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3}) coordinator ERROR run aborted at tick \d+: "
                   r"progress deadline passed \(([^)]*)\)", stderr)
     assert m, stderr[-3000:]
-    assert m.group(2).split()[0] == "plant", m.group(2)          # the wedged one, and only it
+    assert m.group(2) == f"plant {GRACE_S:.0f} s", m.group(2)     # the wedged one, and only it
     late = _stamp(m.group(1)) - float(wedged.group(2)) - GRACE_S
     assert -0.5 < late < 5.0, f"named {late:.2f} s after its deadline"
     assert "run failed: run aborted: progress deadline passed" in stderr
@@ -152,6 +152,7 @@ def test_sigstop_of_a_service_blames_the_stopped_one(make_scenario, tmp_path: Pa
     verdict = re.search(r"run failed: (.*)", stderr)
     assert verdict, stderr[-3000:]
     line = verdict.group(1)
+    print(f"the verdict: {line}")
     assert "controller" in line and "stopped (SIGSTOP)" in line, line
     for peer in ("plant", "weather", "logger", "occupancy", "spot-room"):
         assert f"service '{peer}" not in line and f"({peer} " not in line, line
