@@ -119,3 +119,16 @@ def test_a_run_whose_recording_fills_the_disk_exits_4_and_leaves_no_complete_rec
     partial = out / f"{sc.run_id}.mcap.partial"
     if partial.exists():                           # what reached the disk is still readable
         assert not load_run(partial).complete
+
+
+def test_an_in_process_run_on_a_full_disk_exits_4_with_one_message(
+        make_scenario: Callable[..., Path], tiny_disk: Callable[[int], TinyDisk]) -> None:
+    disk = tiny_disk(256 * 1024)
+    path = make_scenario("fillin", hours=8.0)
+    sc = load_scenario(path)
+    out = disk.path / "runs"
+    res = _cli(disk, "run", str(path), "--in-process", "--out", str(out), "--no-progress")
+    assert res.returncode == int(ExitCode.OUTPUT_ERROR), (res.returncode, res.stderr[-3000:])
+    _one_clear_message(res.stderr, f"{out / sc.run_id}.mcap")
+    assert [ln for ln in res.stderr.splitlines() if ln.startswith("error: cannot write")], res.stderr[-2000:]
+    assert not (out / f"{sc.run_id}.mcap").exists()
