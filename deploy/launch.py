@@ -28,10 +28,11 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from thermalsim.exitcodes import ExitCode
 from thermalsim.runtime.access import RunAccess, certificate_hosts, endpoints, prepare_run_access
@@ -45,6 +46,9 @@ log = logging.getLogger("thermalsim.launch")
 
 #: how long the launcher waits for the services after the coordinator has ended the run [s]
 SERVICE_EXIT_WAIT_S = 30.0
+#: how long the launcher waits for the coordinator's verdict once the run is ending [s] (it
+#: waits up to 15 s for the services to stop after an abort)
+COORDINATOR_VERDICT_WAIT_S = 60.0
 #: the recording's name for each way a run can end (thermalsim/recording/writer.py)
 RECORDING_SUFFIXES = (".mcap", ".aborted.mcap", ".interrupted.mcap", ".mcap.partial")
 
@@ -303,14 +307,33 @@ class Launcher:
             time.sleep(0.05)
 
     @staticmethod
-    def _read_result(fd: int) -> dict[str, Any] | None:
-        """The coordinator's result from the pipe (None if it wrote none: killed, crashed)."""
-        try:
-            with os.fdopen(fd, "r") as fh:
-                data = json.loads(fh.read() or "null")
-        except (OSError, ValueError):
-            return None
-        return data if isinstance(data, dict) else None
+    def _result_reader(fd: int) -> Callable[[], dict[str, Any] | None]:
+        """Read the coordinator's result from the pipe in a thread from the start (a result
+        larger than the pipe's buffer must not block the coordinator's exit); the returned
+        function gives it once the coordinator has exited - None if it wrote none (killed,
+        crashed)."""
+        chunks: list[bytes] = []
+
+        def drain() -> None:
+            try:
+                while block := os.read(fd, 65536):
+                    chunks.append(block)
+            except OSError:
+                pass
+            finally:
+                os.close(fd)
+
+        thread = threading.Thread(target=drain, name="coordinator-result", daemon=True)
+        thread.start()
+
+        def result(timeout_s: float = COORDINATOR_VERDICT_WAIT_S) -> dict[str, Any] | None:
+            thread.join(timeout_s)    # until the coordinator exits (its end of the pipe closes)
+            try:
+                data = json.loads(b"".join(chunks) or b"null")
+            except ValueError:
+                return None
+            return data if isinstance(data, dict) else None
+        return result
 
     def run(self) -> LaunchResult:
         t0 = time.monotonic()
@@ -345,6 +368,8 @@ class Launcher:
             coord = self._spawn(COORDINATOR, coord_argv, None, pass_fds=(result_w,))
             os.close(result_w)
             result_w = -1
+            read_result = self._result_reader(result_r)
+            result_r = -1                        # the reader thread closes it
             _wait_port(port, 30.0, coord)
             for row in self.plan.rows:
                 argv = ["-m", row.module, *common, "--service", row.name, *security.service_args(row.name)]
@@ -365,8 +390,7 @@ class Launcher:
                         pass
                     break
                 time.sleep(0.1)
-            coordinator = self._read_result(result_r)
-            result_r = -1
+            coordinator = read_result()
             stopped = self._stopped()
             blamed = [str(b) for b in (coordinator or {}).get("blamed") or ()]
             if blamed:                           # wedged or stopped: it will not stop by itself

@@ -428,6 +428,10 @@ def serve(argv: list[str] | None = None, default_service: str | None = None) -> 
         log.exception("%s failed: %s", name, exc)
         status, code = "aborted", int(ExitCode.FAULT)
     finally:
+        # finishing (a recorder: the MCAP's summary and rename) must not be cut short by a
+        # second signal - the launcher's SIGTERM often follows the coordinator's abort at once
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if stepper is not None:
             try:
                 stepper.finish(status)
