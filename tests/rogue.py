@@ -62,8 +62,14 @@ class RogueClient:
         self.root = root
         self._subs: list[Any] = []
 
-    def put(self, suffix: str, payload: bytes) -> None:
-        self.session.put(f"{self.root}/{suffix}", payload)
+    def put(self, suffix: str, payload: bytes, *, block: bool = False) -> None:
+        """``block``: CongestionControl.BLOCK (no message dropped on the way, for tests that
+        count arrivals); by default Zenoh's DROP, as any client would send."""
+        if block:
+            import zenoh
+            self.session.put(f"{self.root}/{suffix}", payload, congestion_control=zenoh.CongestionControl.BLOCK)
+        else:
+            self.session.put(f"{self.root}/{suffix}", payload)
 
     def listen(self, suffix: str) -> Collector:
         c = Collector()

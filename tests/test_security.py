@@ -251,7 +251,7 @@ def test_a_flood_from_stolen_credentials_reaches_only_granted_keys(router: Route
         for i, (suffix, payload) in enumerate(ATTACKS["flood"](facts)):
             if i >= 5000:
                 break
-            weather.put("plant/rooms" if i % 2 else suffix, payload)
+            weather.put("plant/rooms" if i % 2 else suffix, payload, block=True)   # counted: none dropped on a loaded machine
         marker(weather, "weather/forecast", everything, b"weather-marker")
         keys = {k for k, _ in everything.samples}
         assert f"{ROOT}/plant/rooms" not in keys
