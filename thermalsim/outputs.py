@@ -25,9 +25,16 @@ class OutputError(OSError):
         super().__init__(f"cannot write {self.path}: {reason}")
 
 
+def output_error(path: str | Path, exc: OSError) -> OutputError:
+    """An ``OutputError`` for ``path`` saying in words what ``exc`` means (disk full, ...)."""
+    return OutputError(path, _reason(exc))
+
+
 def _reason(exc: OSError) -> str:
-    if exc.errno == errno.ENOSPC:
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
         return "no space left on the device"
+    if exc.errno == errno.EFBIG:
+        return "file size limit reached (the file cannot grow: ulimit -f or the file system's limit)"
     if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return "permission denied (or read-only file system)"
     if exc.errno in (errno.EEXIST, errno.ENOTDIR):

@@ -16,9 +16,11 @@ from typing import Any, Callable, Iterable
 
 from tqdm import tqdm
 
+from thermalsim.outputs import OutputError
 from thermalsim.protocols import encode
 from thermalsim.protocols.codec import validate
 from thermalsim.runtime.core import RecorderCore
+from thermalsim.runtime.declare import RUN_AHEAD_TICKS
 from thermalsim.runtime.plan import Plan, build_plan
 from thermalsim.runtime.stepper import Stepper
 from thermalsim.scenario import TICK_S, Scenario
@@ -26,7 +28,7 @@ from thermalsim.scenario import TICK_S, Scenario
 log = logging.getLogger(__name__)
 
 #: how far (ticks) any service may run ahead of the slowest one
-DEFAULT_WINDOW_TICKS = 60
+DEFAULT_WINDOW_TICKS = RUN_AHEAD_TICKS
 
 Observer = Callable[[str, Any], None]
 
@@ -117,6 +119,10 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
         for st in steppers:
             try:
                 st.finish(status, reason)
+            except OutputError as exc:        # disk full: one line naming the file, no traceback
+                log.error("%s: while finishing: %s", st.name, exc)
+                if status == "complete":
+                    raise
             except Exception:
                 log.exception("%s: error while finishing", st.name)
                 if status == "complete":
