@@ -63,6 +63,7 @@ class LaunchResult:
     message: str = ""
     recording: Path | None = None            # whatever recording is left (complete or labelled)
     blamed: tuple[str, ...] = ()             # the service(s) an abort names
+    coordinator: dict[str, Any] = field(default_factory=dict)   # the coordinator's verdict (CoordinatorResult fields, cpu_s)
 
 
 def validate_inputs(sc: Scenario) -> Plan:
@@ -421,4 +422,5 @@ class Launcher:
                 if c not in (0, None) and n in self.logs and c != int(ExitCode.PEER_LOST):
                     log.error("%s log tail:\n%s", n, _tail(self.logs[n]))
         return LaunchResult(code, self.mcap_path if self.mcap_path.exists() else None, time.monotonic() - t0, codes,
-                            {n: p.pid for n, p in self.procs.items()}, message, self.recording(), blamed_t)
+                            {n: p.pid for n, p in self.procs.items()}, message, self.recording(), blamed_t,
+                            dict(coordinator or {}))

@@ -103,7 +103,5 @@ def test_wall_clock_pacing_of_a_simulated_plant_changes_no_result(tmp_path):
     assert ref.pacing is None
     assert paced.pacing is not None and paced.pacing["final"] == 1.0 and paced.pacing["speed"] == 1000.0
     assert paced.pacing["ticks_done"] == sc.n_ticks
-    import json
-
-    result = json.loads((tmp_path / "paced" / f"{sc.run_id}.logs" / "coordinator-result.json").read_text())
+    result = res.coordinator
     assert result["loop_s"] >= (sc.n_ticks - 2) * 30 / 1000.0       # no tick before its due time (1 tick lead)

@@ -344,9 +344,11 @@ def test_the_map_is_checked_against_the_device_before_anything_is_written(tmp_pa
 def test_a_stuck_or_bad_reading_is_reported_by_name_then_the_building_is_handed_back(tmp_path):
     """Must show 3 (readings). Mid-run a client takes room2's thermostat out of service and writes
     150 degC into it, and room3's a NaN (BACnet's way to override an input): the adapter reports
-    each point by name, bridges 3 ticks with the last good value, then relinquishes every point and stops (exit 1);
-    the recording (.aborted.mcap) holds the reports."""
-    text = point_map_text(header={"max_hold_ticks = 10": "max_hold_ticks = 3"})
+    each point by name, bridges 20 ticks with the last good value, then relinquishes every point and stops (exit 1);
+    the recording (.aborted.mcap) holds the reports. (20 ticks are 2 s of wall clock at 300x: room3's
+    NaN is written after room2's value, and a loaded machine may delay this test's writes by more
+    than a few ticks; with a short hold the adapter could stop before room3 went bad.)"""
+    text = point_map_text(header={"max_hold_ticks = 10": "max_hold_ticks = 20"})
     bms_path, _ = write_scenario(tmp_path, "stuck", hours=1.0, map_text=text)
     sc = load_scenario(bms_path)
     with virtual_building_process(sc, tmp_path / "vb") as address:
@@ -379,4 +381,4 @@ def test_a_stuck_or_bad_reading_is_reported_by_name_then_the_building_is_handed_
     dead = [r for _, topic, r in run.errors if "rooms.room3.t_room_c (analogInput:3)" in r]
     assert dead and ("reading is nan" in dead[0] or "out-of-service" in dead[0]), dead[:1]
     bms_log = (tmp_path / "bms" / f"{sc.run_id}.logs" / "bms.log").read_text()
-    assert "bad for 4 ticks" in bms_log and "every point relinquished" in bms_log
+    assert "bad for 21 ticks" in bms_log and "every point relinquished" in bms_log

@@ -42,13 +42,14 @@ def test_pacing_starts_when_the_plants_place_completes_tick_0(tmp_path, monkeypa
     A building paces itself: the origin is the least bound its reports give (tick k ends no
     earlier than origin + k periods), and the grants are not held back by the wall clock."""
     from bms_helpers import write_scenario
+    from thermalsim.runtime.access import wire_limits
     from thermalsim.runtime.plan import build_plan
     from thermalsim.scenario import load_scenario
     from thermalsim.services.coordinator import core as coordinator_core
 
     bms_path, sim_path = write_scenario(tmp_path, "origin", delay=3)
     sc = load_scenario(bms_path)
-    co = coordinator_core.Coordinator(sc, "r", bus=None, plan=build_plan(sc), progress=False)  # type: ignore[arg-type]
+    co = coordinator_core.Coordinator(sc, "r", bus=None, plan=build_plan(sc), limits=wire_limits(sc), progress=False)  # type: ignore[arg-type]
     assert co.pace_origin_service == "bms" and co.building_paces
     clock = iter([100.0, 100.25, 100.15])
     monkeypatch.setattr(coordinator_core.time, "monotonic", lambda: next(clock))
@@ -70,7 +71,7 @@ def test_pacing_starts_when_the_plants_place_completes_tick_0(tmp_path, monkeypa
     text = sim_path.read_text() + '\n[pacing]\nmode = "wall-clock"\nspeed = 300.0\n'
     (tmp_path / "paced-sim.toml").write_text(text)
     ssc = load_scenario(tmp_path / "paced-sim.toml")
-    co2 = coordinator_core.Coordinator(ssc, "r", bus=None, plan=build_plan(ssc), progress=False)  # type: ignore[arg-type]
+    co2 = coordinator_core.Coordinator(ssc, "r", bus=None, plan=build_plan(ssc), limits=wire_limits(ssc), progress=False)  # type: ignore[arg-type]
     assert co2.pace_origin_service == "plant" and not co2.building_paces
     clock2 = iter([100.0, 100.05])
     monkeypatch.setattr(coordinator_core.time, "monotonic", lambda: next(clock2))
