@@ -62,7 +62,10 @@ if mode == "in-process":
         return [plan_mod.make_core(n, sc, sc.run_id, out / "cores.mcap") for n in names]
     import importlib
     # a campaign worker reuses pools across runs; a single run (this figure) builds its own
-    memo = getattr(importlib.import_module("thermalsim.occupancy.setup"), "PROCESS_POOL_MEMO", None)
+    try:                                            # (runtimes before the memo have no such module)
+        memo = getattr(importlib.import_module("thermalsim.occupancy.setup"), "PROCESS_POOL_MEMO", None)
+    except ImportError:
+        memo = None
     build_cores()                                   # warm the data caches once, as a first run would
     if memo is not None:
         memo.clear()
