@@ -24,7 +24,7 @@ import pytest
 
 from thermalsim.exitcodes import ExitCode
 from thermalsim.recording.reader import load_run
-from thermalsim.scenario import load_scenario
+from thermalsim.scenario import Scenario, load_scenario
 
 pytestmark = pytest.mark.multiprocess
 HERE = Path(__file__).resolve().parent
@@ -132,8 +132,11 @@ def test_a_wedged_service_is_named_within_5_s_of_its_deadline(make_scenario, tmp
     assert not (out / f"{sc.run_id}.secrets").exists()
 
 
-def test_sigstop_of_a_service_blames_the_stopped_one(make_scenario, tmp_path: Path) -> None:
-    path = _scenario(make_scenario, "stop", hours=24.0)
+def _signal_one_process(make_scenario, tmp_path: Path, name: str, victim: str, sig: signal.Signals,
+                        timeout_s: float) -> tuple[Scenario, Path, int, str, dict[str, int]]:
+    """Start a day through the real CLI, send ``sig`` to the process ``victim`` once every service is
+    ready, and wait for the CLI: (scenario, output folder, exit code, stderr, the run's pids)."""
+    path = _scenario(make_scenario, name, hours=24.0)
     sc = load_scenario(path)
     out = tmp_path / "out"
     proc = _run_cli(path, out)
@@ -141,14 +144,20 @@ def test_sigstop_of_a_service_blames_the_stopped_one(make_scenario, tmp_path: Pa
         _wait_ready(out / f"{sc.run_id}.logs")
         time.sleep(1.0)
         pids = _pids(sc.run_id)
-        assert "controller" in pids and len(pids) == 11, pids
-        os.kill(pids["controller"], signal.SIGSTOP)
-        _, stderr = proc.communicate(timeout=120)
+        assert victim in pids and len(pids) == 11, pids
+        os.kill(pids[victim], sig)
+        _, stderr = proc.communicate(timeout=timeout_s)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == int(ExitCode.FAULT), stderr[-3000:]
+    return sc, out, proc.returncode, stderr, pids
+
+
+def test_sigstop_of_a_service_blames_the_stopped_one(make_scenario, tmp_path: Path) -> None:
+    sc, out, returncode, stderr, pids = _signal_one_process(make_scenario, tmp_path, "stop", "controller",
+                                                            signal.SIGSTOP, 120)
+    assert returncode == int(ExitCode.FAULT), stderr[-3000:]
     verdict = re.search(r"run failed: (.*)", stderr)
     assert verdict, stderr[-3000:]
     line = verdict.group(1)
@@ -162,22 +171,9 @@ def test_sigstop_of_a_service_blames_the_stopped_one(make_scenario, tmp_path: Pa
 
 
 def test_kill_9_of_the_coordinator_gives_a_clear_message_and_a_table_code(make_scenario, tmp_path: Path) -> None:
-    path = _scenario(make_scenario, "killcoord", hours=24.0)
-    sc = load_scenario(path)
-    out = tmp_path / "out"
-    proc = _run_cli(path, out)
-    try:
-        _wait_ready(out / f"{sc.run_id}.logs")
-        time.sleep(1.0)
-        pids = _pids(sc.run_id)
-        assert "coordinator" in pids and len(pids) == 11, pids
-        os.kill(pids["coordinator"], signal.SIGKILL)
-        _, stderr = proc.communicate(timeout=90)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == int(ExitCode.FAULT), (proc.returncode, stderr[-3000:])
+    sc, out, returncode, stderr, pids = _signal_one_process(make_scenario, tmp_path, "killcoord", "coordinator",
+                                                            signal.SIGKILL, 90)
+    assert returncode == int(ExitCode.FAULT), (returncode, stderr[-3000:])
     assert "Traceback" not in stderr
     assert re.search(r"run failed: the coordinator \(pid \d+\) was killed by SIGKILL", stderr), stderr[-3000:]
     time.sleep(0.5)
