@@ -288,6 +288,22 @@ def _validate_values(plan: "_Plan", msg: Any, values: tuple[Any, ...]) -> None:
         post()
 
 
+def pack_body(schema: str, body: dict[str, Any]) -> bytes:
+    """msgpack bytes of a validated message body; a value msgpack cannot represent (an integer
+    beyond 64 bits, e.g. 10**30 given to a float field without a maximum) is a ProtocolError
+    naming its field, never msgpack's OverflowError."""
+    try:
+        raw: bytes = msgpack.packb(body, use_bin_type=True)
+    except (OverflowError, TypeError, ValueError) as exc:
+        for name, value in body.items():
+            try:
+                msgpack.packb(value, use_bin_type=True)
+            except (OverflowError, TypeError, ValueError):
+                raise ProtocolError(schema, name, f"cannot be encoded as msgpack ({exc})") from None
+        raise ProtocolError(schema, "<message>", f"cannot be encoded as msgpack ({exc})") from None
+    return raw
+
+
 def encode(msg: Any, *, limits: WireLimits | None = None) -> bytes:
     """Validate and encode a message to msgpack bytes (deterministic: fields in definition order).
 
@@ -300,7 +316,7 @@ def encode(msg: Any, *, limits: WireLimits | None = None) -> bytes:
     values = plan.getter(msg)
     _validate_values(plan, msg, values)
     body: dict[str, Any] = dict(zip(plan.wire_keys, (cls.SCHEMA_NAME, cls.SCHEMA_VERSION, *values)))
-    raw: bytes = msgpack.packb(body, use_bin_type=True)
+    raw = pack_body(cls.SCHEMA_NAME, body)
     if limits is not None:
         _check_limits(cls.SCHEMA_NAME, body, limits, len(raw))
     return raw

@@ -17,11 +17,10 @@ import typing
 from pathlib import Path
 from typing import Any
 
-import msgpack
 import numpy as np
 import pytest
 
-from thermalsim.protocols.codec import ProtocolError, _plan, encode, message_types
+from thermalsim.protocols.codec import ProtocolError, _plan, encode, message_types, pack_body
 
 sys.path.insert(0, str(Path(__file__).parent))
 from wire_samples import sample_message  # noqa: E402
@@ -32,7 +31,8 @@ def _as_lists(value: Any) -> Any:
 
 
 def reference_encode(msg: Any) -> bytes:
-    """The encoder before the quick pre-test (git 20a3e93)."""
+    """The encoder before the quick pre-test (git 20a3e93), with its final packing through
+    ``pack_body`` (an integer beyond 64 bits is a ProtocolError there since, not OverflowError)."""
     for name, check in _plan(type(msg)).checkers:
         check(name, getattr(msg, name))
     post = getattr(msg, "check", None)
@@ -42,7 +42,7 @@ def reference_encode(msg: Any) -> bytes:
     body = {"schema": cls.SCHEMA_NAME, "schema_version": cls.SCHEMA_VERSION}
     for f in dataclasses.fields(cls):
         body[f.name] = _as_lists(getattr(msg, f.name))
-    return msgpack.packb(body, use_bin_type=True)
+    return pack_body(cls.SCHEMA_NAME, body)
 
 
 def outcome(fn: Any, msg: Any) -> tuple[str, Any]:
@@ -50,7 +50,7 @@ def outcome(fn: Any, msg: Any) -> tuple[str, Any]:
         return "ok", fn(msg)
     except ProtocolError as exc:
         return "refused", str(exc)
-    except Exception as exc:  # noqa: BLE001 - e.g. msgpack's OverflowError: the same in both
+    except Exception as exc:  # noqa: BLE001 - anything else must be the same in both
         return type(exc).__name__, str(exc)
 
 
@@ -95,3 +95,17 @@ def test_quick_pretest_accepts_and_refuses_exactly_what_the_checkers_do(schema: 
             assert outcome(encode, msg) == outcome(reference_encode, msg), (f.name, v)
             n_checked += 1
     assert n_checked > 20
+
+
+@pytest.mark.parametrize("schema", sorted(message_types()))
+def test_encode_gives_bytes_or_a_protocol_error_for_any_field_value(schema: str) -> None:
+    """The sending side is total too: an integer beyond 64 bits (10**30, -10**30) in any field
+    is refused as a ProtocolError naming that field, never msgpack's OverflowError."""
+    cls = message_types()[schema]
+    base = sample_message(cls, rng=random.Random(3))
+    for f in dataclasses.fields(cls):
+        for v in (10**30, -10**30, 2**64):
+            try:
+                encode(_with(base, f.name, v))
+            except ProtocolError as exc:
+                assert exc.field.split(".")[0].split("[")[0] in (f.name, "<message>"), (f.name, str(exc))
