@@ -396,6 +396,14 @@ class ScpSolver:
         rs[np.flatnonzero(row_keep)[-1 - basic[basic < 0]]] = 1
         return cs, rs
 
+    def _run_highs(self, hs: highspy.Highs) -> tuple[Any, Any]:
+        """Run HiGHS on the model it holds; its CPU time counts to ``highs_run_cpu_s``; returns
+        (model status, info)."""
+        c_run = time.process_time()
+        hs.run()
+        self._run_cpu += time.process_time() - c_run
+        return hs.getModelStatus(), hs.getInfo()
+
     def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, x: LpNumbers,
                   basis: object | tuple[np.ndarray, np.ndarray] | None, *, bounds_only: bool = False,
                   keep_duals: bool = False) -> tuple[LpSolution, np.ndarray, np.ndarray]:
@@ -432,22 +440,14 @@ class ScpSolver:
                 if basis is not None:
                     hs.setBasis(basis)  # type: ignore[call-overload]  # a HighsBasis, or a status pair handled above
                 self._loaded_cols[id(hs)] = col_keep
-            c_run = time.process_time()
-            hs.run()
-            self._run_cpu += time.process_time() - c_run
-            st = hs.getModelStatus()
-            info = hs.getInfo()
+            st, info = self._run_highs(hs)
             its += int(info.simplex_iteration_count)
             ok = st == highspy.HighsModelStatus.kOptimal
             if not ok:
                 # numerical trouble from the start basis: solve once more from the slack basis
                 self.slack_basis_retries += 1
                 hs.clearSolver()
-                c_run = time.process_time()
-                hs.run()
-                self._run_cpu += time.process_time() - c_run
-                st = hs.getModelStatus()
-                info = hs.getInfo()
+                st, info = self._run_highs(hs)
                 its += int(info.simplex_iteration_count)
                 ok = st == highspy.HighsModelStatus.kOptimal
             if not ok:
