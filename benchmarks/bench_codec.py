@@ -56,6 +56,7 @@ def load_baseline(ref: str) -> types.ModuleType | None:
         print(f"baseline {ref}: cannot read protocols/codec.py ({exc})", file=sys.stderr)
         return None
     mod = types.ModuleType("codec_baseline")
+    sys.modules[mod.__name__] = mod                 # a dataclass in it looks its module up
     exec(compile(src, f"{ref}:protocols/codec.py", "exec"), mod.__dict__)
     mod._REGISTRY.update(codec.message_types())     # the same message classes, decoded by the old code
     return mod

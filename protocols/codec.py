@@ -262,6 +262,103 @@ def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.F
     return fn
 
 
+def _float_list_ok(v: Any, lo: float | None, hi: float | None) -> bool:
+    """A decoded msgpack array of floats the explicit checker would accept unchanged: every
+    element exactly a float, finite, within the bounds (the decode-side ``_float_items_ok``)."""
+    if type(v) is not list:
+        return False
+    if not v:
+        return True
+    # a finite sum means no element is NaN or infinite, so min and max are meaningful
+    return (_all_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
+            and (hi is None or max(v) <= hi))
+
+
+def _list_quick(inner: Any, meta: dict[str, Any]) -> Quick | None:
+    """The decode-side quick test of one decoded array's elements (None: no quick test)."""
+    lo, hi = meta.get("minimum"), meta.get("maximum")
+    if inner is float:
+        return lambda v: _float_list_ok(v, lo, hi)
+    if inner is int:
+        bounded = _bounded(meta, int)
+        lo_n, hi_n = bounded["minimum"], bounded["maximum"]
+        return lambda v: type(v) is list and (not v or (_all_of_type(v, int) and lo_n <= min(v) and max(v) <= hi_n))
+    if inner is str:
+        if "choices" in meta:
+            allowed = frozenset(meta["choices"])
+            return lambda v: type(v) is list and _all_of_type(v, str) and allowed.issuperset(v)
+        return lambda v: type(v) is list and _all_of_type(v, str)
+    return None
+
+
+def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...]
+                  ) -> typing.Callable[[dict[Any, Any]], tuple[Any, ...] | None]:
+    """Every field check of a decoded body as one generated function (the decode-side twin of
+    ``_class_quick``): the field values, converted as the explicit checkers convert them
+    (arrays to tuples), if every value is exactly of its type, finite and in range - else
+    None, and the caller runs the explicit checkers, which find and name what is wrong. So
+    the quick test only ever accepts what the checkers accept, with the same values, and
+    every error comes from the checkers. A missing field is None too (a KeyError)."""
+    env: dict[str, Any] = {"_float_list_ok": _float_list_ok, "isfinite": math.isfinite, "tuple": tuple}
+    loads: list[str] = []
+    terms: list[str] = []
+    outs: list[str] = []
+    for i, f in enumerate(fields):
+        tp = hints[f.name]
+        meta = _bounded(dict(f.metadata), tp)
+        lo, hi = meta.get("minimum"), meta.get("maximum")
+        v = f"v{i}"
+        loads.append(f"{v} = b[{f.name!r}]")
+        out = v
+        if tp is int:
+            env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
+            terms.append(f"type({v}) is int and lo{i} <= {v} <= hi{i}")
+        elif tp is float:
+            env[f"lo{i}"], env[f"hi{i}"] = lo, hi
+            if lo is not None and hi is not None:
+                terms.append(f"type({v}) is float and lo{i} <= {v} <= hi{i}")
+            else:
+                terms.append(f"type({v}) is float and isfinite({v})"
+                             + (f" and {v} >= lo{i}" if lo is not None else "")
+                             + (f" and {v} <= hi{i}" if hi is not None else ""))
+        elif tp is str:
+            if "choices" in meta:
+                env[f"ch{i}"] = frozenset(meta["choices"])
+                terms.append(f"type({v}) is str and {v} in ch{i}")
+            else:
+                terms.append(f"type({v}) is str")
+        elif tp is bool:
+            terms.append(f"type({v}) is bool")
+        elif typing.get_origin(tp) is tuple:
+            (inner, _e) = typing.get_args(tp)
+            if typing.get_origin(inner) is tuple:
+                row = _list_quick(typing.get_args(inner)[0], meta)
+                if row is None:
+                    terms.append("False")
+                else:
+                    env[f"row{i}"] = row
+                    terms.append(f"type({v}) is list and all(map(row{i}, {v}))")
+                    out = f"tuple(map(tuple, {v}))"
+            else:
+                items = _list_quick(inner, meta)
+                if items is None:
+                    terms.append("False")
+                else:
+                    env[f"q{i}"] = items
+                    terms.append(f"q{i}({v})")
+                    out = f"tuple({v})"
+        else:
+            terms.append("False")
+        outs.append(out)
+    body = "\n".join(f"        {line}" for line in loads) if loads else "        pass"
+    src = ("def quick(b):\n    try:\n" + body + "\n    except KeyError:\n        return None\n"
+           "    if not (" + ("\n            and ".join(f"({t})" for t in terms) or "True") + "):\n        return None\n"
+           "    return (" + "".join(f"{o}, " for o in outs) + ")\n")
+    exec(compile(src, f"<decode quick test of {schema}>", "exec"), env)
+    fn: typing.Callable[[dict[Any, Any]], tuple[Any, ...] | None] = env["quick"]
+    return fn
+
+
 def _checkers(cls: type[Any]) -> tuple[tuple[str, Checker], ...]:
     return _plan(cls).checkers
 
@@ -440,6 +537,8 @@ class _Plan:
     wire_keys: tuple[str, ...]
     #: every field's quick test at once, on the tuple of field values (``_class_quick``)
     quick_all: typing.Callable[[tuple[Any, ...]], bool]
+    #: decode's quick test on a body: the converted field values, or None (``_decode_quick``)
+    decode_quick: typing.Callable[[dict[Any, Any]], tuple[Any, ...] | None]
 
 
 _PLANS: dict[type[Any], _Plan] = {}   # a cache, filled on first use of each class
@@ -458,7 +557,8 @@ def _plan(cls: type[Any]) -> _Plan:
         plan = _PLANS[cls] = _Plan(hints, names, checkers, len(names) + 2,
                                    frozenset((*names, "schema", "schema_version")),
                                    callable(getattr(cls, "check", None)), direct, _values_getter(names), quick,
-                                   ("schema", "schema_version", *names), quick_all)
+                                   ("schema", "schema_version", *names), quick_all,
+                                   _decode_quick(cls.SCHEMA_NAME, hints, fields))
     return plan
 
 
@@ -521,13 +621,12 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[T] | None = N
     if tl.list_caps:
         _check_list_caps(name, body, tl.list_caps)
     _check_time(name, body, limits)
-    kwargs: dict[str, Any] = {}
-    fname = ""
-    try:
-        for fname, check in plan.checkers:
-            kwargs[fname] = check(fname, body[fname])
-    except KeyError:
-        raise ProtocolError(name, fname, "required field is missing") from None
+    values = plan.decode_quick(body)
+    kwargs: dict[str, Any]
+    if values is not None:                  # the common valid message: one generated test
+        kwargs = dict(zip(plan.field_names, values))
+    else:                                   # any doubt: the checkers, which name the bad field
+        kwargs = _checked_fields(name, plan, body)
     msg: Any
     if plan.direct_init:
         msg = object.__new__(cls)
@@ -537,6 +636,19 @@ def decode(payload: bytes | bytearray | memoryview, expected: type[T] | None = N
     if plan.has_check:
         msg.check()
     return msg
+
+
+def _checked_fields(name: str, plan: _Plan, body: dict[Any, Any]) -> dict[str, Any]:
+    """Every field through its explicit checker, in definition order: the first bad or
+    missing field is the ProtocolError."""
+    kwargs: dict[str, Any] = {}
+    fname = ""
+    try:
+        for fname, check in plan.checkers:
+            kwargs[fname] = check(fname, body[fname])
+    except KeyError:
+        raise ProtocolError(name, fname, "required field is missing") from None
+    return kwargs
 
 
 def _reject_keys(name: str, body: dict[Any, Any], known: frozenset[str]) -> None:
