@@ -262,6 +262,11 @@ def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.F
     return fn
 
 
+def _all_listed_of_type(values: list[Any], kind: type) -> bool:
+    """``_all_of_type`` for a decoded msgpack array (a list)."""
+    return _ONLY[kind].issuperset(map(type, values))
+
+
 def _float_list_ok(v: Any, lo: float | None, hi: float | None) -> bool:
     """A decoded msgpack array of floats the explicit checker would accept unchanged: every
     element exactly a float, finite, within the bounds (the decode-side ``_float_items_ok``)."""
@@ -270,7 +275,7 @@ def _float_list_ok(v: Any, lo: float | None, hi: float | None) -> bool:
     if not v:
         return True
     # a finite sum means no element is NaN or infinite, so min and max are meaningful
-    return (_all_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
+    return (_all_listed_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
             and (hi is None or max(v) <= hi))
 
 
@@ -282,12 +287,12 @@ def _list_quick(inner: Any, meta: dict[str, Any]) -> Quick | None:
     if inner is int:
         bounded = _bounded(meta, int)
         lo_n, hi_n = bounded["minimum"], bounded["maximum"]
-        return lambda v: type(v) is list and (not v or (_all_of_type(v, int) and lo_n <= min(v) and max(v) <= hi_n))
+        return lambda v: type(v) is list and (not v or (_all_listed_of_type(v, int) and lo_n <= min(v) and max(v) <= hi_n))
     if inner is str:
         if "choices" in meta:
             allowed = frozenset(meta["choices"])
-            return lambda v: type(v) is list and _all_of_type(v, str) and allowed.issuperset(v)
-        return lambda v: type(v) is list and _all_of_type(v, str)
+            return lambda v: type(v) is list and _all_listed_of_type(v, str) and allowed.issuperset(v)
+        return lambda v: type(v) is list and _all_listed_of_type(v, str)
     return None
 
 
@@ -311,6 +316,7 @@ def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.
         loads.append(f"{v} = b[{f.name!r}]")
         out = v
         if tp is int:
+            assert lo is not None and hi is not None     # every integer field has both bounds (_bounded)
             env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
             terms.append(f"type({v}) is int and lo{i} <= {v} <= hi{i}")
         elif tp is float:
