@@ -85,3 +85,66 @@ def test_the_kernels_mean_is_numpys_bit_for_bit() -> None:
             x = rng.normal(20.0, 5.0, size=n) * scale
             assert _mean(x) == float(np.mean(x))
             assert float(np.add.reduce(x)) == float(np.sum(x))
+
+
+def test_the_kernels_sum_is_numpys_bit_for_bit() -> None:
+    """plant._sum (flows, return air, heater power on lists) equals np.add.reduce exactly, for
+    every room count (numpy adds < 8 values in sequence, more pairwise), signed zeros included."""
+    from thermalsim.physics.plant import _sum
+
+    rng = np.random.default_rng(5)
+    for n in range(0, 20):
+        for _ in range(300):
+            x = rng.uniform(-1.0, 1.0, size=n) * 10.0 ** rng.integers(-3, 17, size=n)
+            want = float(np.add.reduce(x))
+            got = _sum(x.tolist())
+            assert got == want and np.signbit(got) == np.signbit(want), (n, x)
+    assert np.signbit(_sum([-0.0, -0.0])) == np.signbit(np.add.reduce(np.array([-0.0, -0.0])))
+
+
+def _array_tick(state: RoomState, inputs: PlantInputs, model: str, params, ahu) -> tuple:
+    """The tick written with the array functions of thermalsim.physics (Eqs. 1, 4-7, 8): what
+    the kernel computed before it worked room by room on floats."""
+    from thermalsim.physics.power import ahu_power, mixed_air_temperature
+    from thermalsim.physics.thermal import single_region_step, two_region_step
+
+    kw = dict(supply_temp_c=inputs.supply_temp_c, room_flow_m3_s=inputs.room_flow_m3_s, t_out_c=inputs.t_out_c,
+              occupied=inputs.occupied, tau_s=30, params=params)
+    if model == "single-region":
+        t = single_region_step(state.t_base_c, **kw)
+        nxt = RoomState(t_base_c=t, delta_k=np.zeros_like(t), t_un_c=t.copy())
+    else:
+        nxt = two_region_step(state, heater_duty=inputs.heater_duty, form=model.removeprefix("two-region-"), **kw)
+    flow = float(np.add.reduce(inputs.room_flow_m3_s))
+    t_mx = float(mixed_air_temperature(np.array(float(np.mean(state.t_un_c))), inputs.t_out_c, inputs.recirc_fraction))
+    p = ahu_power(total_flow_m3_s=flow, supply_temp_c=inputs.supply_temp_c, t_mixed_c=t_mx,
+                  heater_duty_sum=inputs.heater_duty, params=ahu, q_he_kw=params.q_he_kw)
+    return nxt, p, flow
+
+
+@pytest.mark.parametrize("model", ["two-region-conserving", "two-region-literal", "single-region"])
+@pytest.mark.parametrize("n_rooms", [1, 5, 9])
+def test_the_float_kernel_equals_the_array_equations_bit_for_bit(model: str, n_rooms: int) -> None:
+    """PlantKernel.step (room by room on floats) against the array forms of Eqs. 1, 4-7 and 8,
+    over random states and inputs with per-room parameters: every float identical (recordings
+    are pinned byte for byte)."""
+    from dataclasses import fields, replace
+
+    from thermalsim.physics.plant import PlantKernel
+
+    rng = np.random.default_rng(n_rooms)
+    base = PAPER_PARAMS
+    params = replace(base, **{f.name: getattr(base, f.name) * rng.uniform(0.7, 1.3, n_rooms)
+                              for f in fields(base) if f.name not in ("eta_heating", "eta_cooling", "k_fan_kw_s2_m6")})
+    kernel = PlantKernel(model=model, tau_s=30, room_params=params, ahu_params=base, n_rooms=n_rooms)
+    for _ in range(200):
+        t = rng.uniform(10.0, 30.0, n_rooms)
+        state = RoomState(t_base_c=t, delta_k=rng.uniform(0.0, 2.0, n_rooms), t_un_c=t + rng.uniform(0, 0.01, n_rooms))
+        inputs = PlantInputs(supply_temp_c=float(rng.uniform(12, 35)), recirc_fraction=float(rng.uniform(0, 0.8)),
+                             room_flow_m3_s=rng.uniform(0, 0.5, n_rooms), t_out_c=float(rng.uniform(-30, 35)),
+                             occupied=rng.integers(0, 2, n_rooms).astype(float), heater_duty=rng.uniform(0, 1, n_rooms))
+        got = kernel.step(state, inputs)
+        want_state, want_power, want_flow = _array_tick(state, inputs, model, params, base)
+        for name in ("t_base_c", "delta_k", "t_un_c"):
+            assert getattr(got.state, name).tobytes() == getattr(want_state, name).tobytes(), name
+        assert got.power == want_power and got.total_flow_m3_s == want_flow

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from thermalsim.physics.plant import (
-    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantInputs, clip_command, measure, plant_tick,
+    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantInputs, PlantKernel, clip_command, measure,
 )
 from thermalsim.physics.thermal import RoomState, euler_stability_limit_s
 from thermalsim.protocols import AhuCommand, AhuState, OccupancyActual, PlantState, RoomStates, SpotCommand, WeatherActual
@@ -89,6 +89,8 @@ class PlantCore(ServiceCore):
         limit = euler_stability_limit_s(b.ahu_params, max_room_flow)
         if TICK_S > limit:
             raise ValueError(f"forward Euler at {TICK_S} s is not stable for this building (limit {limit:.0f} s)")
+        self.kernel = PlantKernel(model=sc.plant_model, tau_s=TICK_S, room_params=self.params,
+                                  ahu_params=self.ahu_params, n_rooms=len(self.rooms))
         self.state = self._initial_state()
         self.command: AhuCommand | None = None
         self.command_until = -1
@@ -135,11 +137,9 @@ class PlantCore(ServiceCore):
         heater = (np.array([inputs.get(t).heater_duty for t in self.spot_topics]) if self.spot_topics
                   else self.no_heater)
         t_out = inputs.get("weather/actual").t_out_c
-        result = plant_tick(self.state, PlantInputs(supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flows,
-                                                    t_out_c=t_out, occupied=np.asarray(occ_msg.occupied, dtype=float),
-                                                    heater_duty=heater),
-                            model=self.sc.plant_model, tau_s=TICK_S, room_params=self.params,
-                            ahu_params=self.ahu_params)
+        result = self.kernel.step(self.state, PlantInputs(
+            supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flows, t_out_c=t_out,
+            occupied=np.asarray(occ_msg.occupied, dtype=float), heater_duty=heater))
         self.state = result.state
         p = result.power
         flow_values = tuple(flows.tolist())

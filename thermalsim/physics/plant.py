@@ -21,11 +21,12 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from thermalsim.building import Building
 from thermalsim.physics.params import PhysicalParams
-from thermalsim.physics.power import AhuPower, ahu_power, mixed_air_temperature
-from thermalsim.physics.thermal import RoomState, TwoRegionForm, single_region_step, two_region_step
+from thermalsim.physics.power import AhuPower, ahu_power_kw, mixed_air_temperature
+from thermalsim.physics.thermal import RoomState, two_region_step
 
 PlantModel = Literal["two-region-conserving", "two-region-literal", "single-region"]
 PLANT_MODEL_NAMES: tuple[str, ...] = ("two-region-conserving", "two-region-literal", "single-region")
@@ -81,34 +82,113 @@ def measure(state: RoomState) -> Measurements:
     return Measurements(t_room_c=state.t_un_c, t_desk_c=state.t_oc_c, t_return_c=_mean(state.t_un_c))
 
 
+def _sum(values: list[float]) -> float:
+    """``np.add.reduce`` of a 1-D float array, bit for bit, on a list: numpy adds fewer than 8
+    values one after the other from 0.0 (from 8 on it sums pairwise, so those go to numpy)."""
+    if len(values) >= 8:
+        return float(np.add.reduce(np.array(values, dtype=float)))
+    acc = 0.0
+    for x in values:
+        acc += x
+    return acc
+
+
+def _floats(x: ArrayLike, n: int, name: str) -> list[float]:
+    """One value per room as Python numbers (an array's ``tolist``; a scalar repeated)."""
+    values = np.asarray(x, dtype=float)
+    if values.ndim == 0:
+        return [float(values)] * n
+    if values.shape != (n,):
+        raise ValueError(f"{name} has shape {values.shape}; the plant has {n} rooms")
+    return values.tolist()
+
+
+@dataclass(frozen=True)
+class PlantKernel:
+    """``plant_tick`` with its parameters unpacked once, for a building of ``n_rooms`` rooms.
+
+    ``step(state, inputs)`` is the pure tick function: the default energy-conserving
+    two-region model (and the single-region Eq. 1) is computed room by room on Python floats -
+    the same IEEE operations, in the same order, as the array forms in
+    ``thermalsim.physics.thermal`` (tests/test_plant_kernel.py holds them equal bit for bit),
+    without some 40 numpy calls on 5-element arrays per tick. The literal form (comparison
+    only) calls ``two_region_step``.
+    """
+
+    model: str
+    tau_s: float
+    room_params: PhysicalParams
+    ahu_params: PhysicalParams
+    n_rooms: int
+
+    def __post_init__(self) -> None:
+        if self.model not in PLANT_MODEL_NAMES:
+            raise ValueError(f"unknown plant model {self.model!r}; known: {PLANT_MODEL_NAMES}")
+        p, n = self.room_params, self.n_rooms
+        per_room = {name: _floats(getattr(p, name), n, f"room parameter {name}") for name in (
+            "rho_kg_m3", "sigma_kj_kg_k", "c_room_kj_k", "c_oc_kj_k", "alpha_ex_kw_k", "alpha_in_kw_k", "q_ap_kw",
+            "q_oc_kw", "q_he_kw")}
+        # rho sigma per room: the product ``PhysicalParams.rho_sigma_kj_m3_k`` forms
+        rho_sigma = [rho * sigma for rho, sigma in zip(per_room["rho_kg_m3"], per_room["sigma_kj_kg_k"])]
+        # per room: (rho sigma, alpha_ex, Q_ap, alpha_in, Q_oc, Q_he, C, C_oc, Q_oc + Q_ap) [kJ/(m^3 K), kW/K, kW, kJ/K]
+        coefficients = tuple(zip(rho_sigma, per_room["alpha_ex_kw_k"], per_room["q_ap_kw"], per_room["alpha_in_kw_k"],
+                                 per_room["q_oc_kw"], per_room["q_he_kw"], per_room["c_room_kj_k"],
+                                 per_room["c_oc_kj_k"],
+                                 [q_oc + q_ap for q_oc, q_ap in zip(per_room["q_oc_kw"], per_room["q_ap_kw"])]))
+        object.__setattr__(self, "_rooms", coefficients)
+        object.__setattr__(self, "_q_he_kw", tuple(per_room["q_he_kw"]))
+
+    def step(self, state: RoomState, inputs: PlantInputs) -> PlantTick:
+        """One tick: next state (Eq. 1 or Eqs. 4-7) and AHU power (Eq. 8) [1]; see ``plant_tick``."""
+        n, tau = self.n_rooms, self.tau_s
+        u, t_out = float(inputs.supply_temp_c), float(inputs.t_out_c)
+        flows = _floats(inputs.room_flow_m3_s, n, "room_flow_m3_s")
+        occupied = _floats(inputs.occupied, n, "occupied")
+        duty = _floats(inputs.heater_duty, n, "heater_duty")
+        t_un = _floats(state.t_un_c, n, "t_un_c")
+        rooms: tuple[tuple[float, ...], ...] = self._rooms          # type: ignore[attr-defined]
+        if self.model == "two-region-conserving":
+            t_next, d_next = [], []
+            for (rs, a_ex, q_ap, a_in, q_oc, q_he, c, c_oc, _), t, d, v, o, h in zip(
+                    rooms, _floats(state.t_base_c, n, "t_base_c"), _floats(state.delta_k, n, "delta_k"), flows,
+                    occupied, duty):
+                coupling_kw = a_in * d
+                room_kw = rs * v * (u - t) + a_ex * (t_out - t) + q_ap * o + coupling_kw
+                occ_kw = q_oc * o + q_he * h - coupling_kw
+                t_next.append(t + tau * (room_kw / c))
+                d_next.append(d + tau * (occ_kw / c_oc))
+            new_state = RoomState(t_base_c=np.array(t_next), delta_k=np.array(d_next), t_un_c=np.array(t_next))
+        elif self.model == "single-region":
+            t_next = [t + tau * (rs * v * (u - t) + a_ex * (t_out - t) + q_sum * o) / c
+                      for (rs, a_ex, _, _, _, _, c, _, q_sum), t, v, o in zip(
+                          rooms, _floats(state.t_base_c, n, "t_base_c"), flows, occupied)]
+            new_state = RoomState(t_base_c=np.array(t_next), delta_k=np.zeros(n), t_un_c=np.array(t_next))
+        else:
+            new_state = two_region_step(state, supply_temp_c=u, room_flow_m3_s=np.array(flows), t_out_c=t_out,
+                                        occupied=np.array(occupied), heater_duty=np.array(duty), tau_s=tau,
+                                        params=self.room_params, form="literal")
+        total_flow = _sum(flows)
+        t_return = _sum(t_un) / n
+        t_mx = mixed_air_temperature(t_return, t_out, float(inputs.recirc_fraction))
+        q_he_kw: tuple[float, ...] = self._q_he_kw                   # type: ignore[attr-defined]
+        power = ahu_power_kw(total_flow_m3_s=total_flow, supply_temp_c=u, t_mixed_c=float(t_mx),
+                             spot_heater_kw=_sum([q * h for q, h in zip(q_he_kw, duty)]), params=self.ahu_params)
+        return PlantTick(state=new_state, power=power, total_flow_m3_s=total_flow)
+
+
 def plant_tick(state: RoomState, inputs: PlantInputs, *, model: str, tau_s: float, room_params: PhysicalParams,
                ahu_params: PhysicalParams) -> PlantTick:
     """One tick of the plant: next state (Eq. 1 or Eqs. 4-7) and AHU power (Eq. 8) [1].
 
-    ``room_params`` holds one value per room in each field (``Building.stacked_params``);
-    ``ahu_params`` the AHU-level constants. The power uses the state at t_k: the return air
-    mixed with outdoor air, T_mx = r T_return + (1 - r) T_ex, and T_cu = min(u, T_mx). The
-    single-region model (Eq. 1) has no occupied region: a running SPOT heater warms nothing
-    there (Delta stays 0) but its power is still counted.
+    ``room_params`` holds one value per room in each field (``Building.stacked_params``) or one
+    value for every room; ``ahu_params`` the AHU-level constants. The power uses the state at
+    t_k: the return air (the mean room-air temperature) mixed with outdoor air,
+    T_mx = r T_return + (1 - r) T_ex, and T_cu = min(u, T_mx). The single-region model (Eq. 1)
+    has no occupied region: a running SPOT heater warms nothing there (Delta stays 0) but its
+    power is still counted. A caller stepping many ticks builds a ``PlantKernel`` once.
     """
-    u, flows = inputs.supply_temp_c, inputs.room_flow_m3_s
-    if model == "single-region":
-        t_next = single_region_step(state.t_base_c, supply_temp_c=u, room_flow_m3_s=flows, t_out_c=inputs.t_out_c,
-                                    occupied=inputs.occupied, tau_s=tau_s, params=room_params)
-        new_state = RoomState(t_base_c=t_next, delta_k=np.zeros_like(t_next), t_un_c=t_next.copy())
-    elif model in ("two-region-conserving", "two-region-literal"):
-        form: TwoRegionForm = "literal" if model == "two-region-literal" else "conserving"
-        new_state = two_region_step(state, supply_temp_c=u, room_flow_m3_s=flows, t_out_c=inputs.t_out_c,
-                                    occupied=inputs.occupied, heater_duty=inputs.heater_duty, tau_s=tau_s, params=room_params,
-                                    form=form)
-    else:
-        raise ValueError(f"unknown plant model {model!r}; known: {PLANT_MODEL_NAMES}")
-    total_flow = float(np.add.reduce(flows))       # np.sum of the 1-D flows
-    t_return = _mean(state.t_un_c)
-    t_mx = float(mixed_air_temperature(t_return, inputs.t_out_c, inputs.recirc_fraction))
-    power = ahu_power(total_flow_m3_s=total_flow, supply_temp_c=u, t_mixed_c=t_mx, heater_duty_sum=inputs.heater_duty,
-                      params=ahu_params, q_he_kw=room_params.q_he_kw)
-    return PlantTick(state=new_state, power=power, total_flow_m3_s=total_flow)
+    return PlantKernel(model=model, tau_s=tau_s, room_params=room_params, ahu_params=ahu_params,
+                       n_rooms=len(state.t_base_c)).step(state, inputs)
 
 
 def clip_command(building: Building, supply_temp_c: float, recirc_fraction: float,

@@ -20,7 +20,10 @@ from thermalsim.physics.params import PhysicalParams
 
 
 def mixed_air_temperature(t_return_c: ArrayLike, t_out_c: ArrayLike, recirc_fraction: ArrayLike) -> np.ndarray:
-    """Mixed-air temperature T_mx = r T_return + (1 - r) T_ex [degC]."""
+    """Mixed-air temperature T_mx = r T_return + (1 - r) T_ex [degC] (a float for floats)."""
+    if type(t_return_c) is float and type(t_out_c) is float and type(recirc_fraction) is float:
+        # the same two products and sum as the array form, without three array conversions
+        return recirc_fraction * t_return_c + (1.0 - recirc_fraction) * t_out_c   # type: ignore[return-value]
     r = np.asarray(recirc_fraction, dtype=float)
     return r * np.asarray(t_return_c, dtype=float) + (1.0 - r) * np.asarray(t_out_c, dtype=float)
 
@@ -51,16 +54,26 @@ def ahu_power(
     (an array); the heater term is Q_he * sum(S_he) with Q_he = ``q_he_kw`` [kW] (one value or
     one per room, for buildings whose rooms override it) or ``params.q_he_kw``.
     """
-    v = float(total_flow_m3_s)
-    t_cu = min(float(supply_temp_c), float(t_mixed_c))
-    g = params.rho_sigma_kj_m3_k * v
     q_he = params.q_he_kw if q_he_kw is None else q_he_kw
+    spot_kw = float(np.sum(np.asarray(q_he, dtype=float) * np.asarray(heater_duty_sum, dtype=float)))
+    return ahu_power_kw(total_flow_m3_s=float(total_flow_m3_s), supply_temp_c=float(supply_temp_c),
+                        t_mixed_c=float(t_mixed_c), spot_heater_kw=spot_kw, params=params)
+
+
+def ahu_power_kw(*, total_flow_m3_s: float, supply_temp_c: float, t_mixed_c: float, spot_heater_kw: float,
+                 params: PhysicalParams) -> AhuPower:
+    """Eq. 8 in [1] on plain floats, the SPOT heaters' power Q_he sum S_he [kW] already summed
+    (``ahu_power`` sums it; the plant kernel sums it room by room): flow V [m^3/s], supply
+    temperature u and mixed-air temperature T_mx [degC]."""
+    v = total_flow_m3_s
+    t_cu = min(supply_temp_c, t_mixed_c)
+    g = params.rho_sigma_kj_m3_k * v
     return AhuPower(
         heating_kw=g * (supply_temp_c - t_cu) / params.eta_heating,
         cooling_kw=g * (t_mixed_c - t_cu) / params.eta_cooling,
         fan_kw=params.k_fan_kw_s2_m6 * v * v,
-        spot_heater_kw=float(np.sum(np.asarray(q_he, dtype=float) * np.asarray(heater_duty_sum, dtype=float))),
-        t_mixed_c=float(t_mixed_c),
+        spot_heater_kw=spot_heater_kw,
+        t_mixed_c=t_mixed_c,
         t_coil_c=t_cu,
     )
 
