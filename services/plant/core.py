@@ -4,7 +4,7 @@ Tick k: ``release(k)`` publishes what the sensors read at t_k (``plant/rooms``: 
 desk and return-air temperatures) and the model's internal state (``plant/state``, for the
 record only); ``step(k)`` waits for the tick-k actual occupancy, outdoor temperature, SPOT
 commands (if SPOT runs) and - on decision ticks - the controller's command, integrates
-[t_k, t_k + 30 s) with ``plant_tick`` and publishes what the AHU did and its power
+[t_k, t_k + 30 s) with the plant kernel (``PlantKernel``) and publishes what the AHU did and its power
 (``plant/ahu``). Commands are clipped to the equipment limits and the clip is reported
 (BOPTEST's convention), never silently applied. A controller's command holds for its
 ``valid_ticks``.

@@ -3,8 +3,9 @@
 ``plant_tick(state, inputs, ...)`` integrates every room over [t_k, t_k + tau) with the
 scenario's thermal model (Eq. 1, or Eqs. 4-7 in the conserving or literal form, see
 ``thermalsim.physics.thermal``) and returns the next state with the AHU's power over the tick
-(Eq. 8 with the SPOT heaters). The plant service (services/plant), the in-process run and the
-tests all call this one function, so there is one plant simulator in ThermalSim.
+(Eq. 8 with the SPOT heaters). ``PlantKernel`` is that function with the parameters unpacked
+once (``plant_tick`` builds one per call); the plant service (services/plant, in both run
+modes) and the tests all step it, so there is one plant simulator in ThermalSim.
 
 ``clip_command`` applies the equipment limits to a controller command (BOPTEST's convention:
 the clip is reported, never silent). ``measure`` is what the building's sensors report of a
