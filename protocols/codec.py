@@ -21,6 +21,7 @@ import dataclasses
 import math
 import operator
 import reprlib
+import threading
 import typing
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -232,27 +233,44 @@ def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.F
     """All of a class's ``_quick`` tests as one generated function of the field values: the
     scalar tests inlined (no call per field), a tuple of floats in one helper call, anything
     else through its per-field test. Built once per class, like the dataclass's own methods."""
-    env: dict[str, Any] = {"_float_items_ok": _float_items_ok, "isfinite": math.isfinite}
+    # a comparison with a finite bound is False for NaN, and ``x < inf`` False for inf: an
+    # open side is bounded by an infinity, so every float test is one chained comparison
+    env: dict[str, Any] = {"_float_items_ok": _float_items_ok, "isfinite": math.isfinite, "INF": math.inf,
+                           "ONLY_INT": _ONLY[int], "ONLY_STR": _ONLY[str]}
     terms: list[str] = []
     for i, f in enumerate(fields):
         tp = hints[f.name]
         meta = _bounded(dict(f.metadata), tp)
         lo, hi = meta.get("minimum"), meta.get("maximum")
         v = f"v[{i}]"
+        inner = typing.get_args(tp)[0] if typing.get_origin(tp) is tuple else None
         if tp is int:
             assert lo is not None and hi is not None     # every integer field has both bounds (_bounded)
             env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
             terms.append(f"(type({v}) is int and lo{i} <= {v} <= hi{i})")
-        elif tp is float and lo is not None and hi is not None:
-            env[f"lo{i}"], env[f"hi{i}"] = float(lo), float(hi)
-            terms.append(f"(type({v}) is float and lo{i} <= {v} <= hi{i})")
+        elif tp is float:
+            low = f"lo{i} <=" if lo is not None else "-INF <"
+            high = f"<= hi{i}" if hi is not None else "< INF"
+            env[f"lo{i}"], env[f"hi{i}"] = (float(lo) if lo is not None else None), (float(hi) if hi is not None
+                                                                                       else None)
+            terms.append(f"(type({v}) is float and {low} {v} {high})")
         elif tp is str and "choices" not in meta:
             terms.append(f"type({v}) is str")
+        elif tp is str:
+            env[f"ch{i}"] = frozenset(meta["choices"])
+            terms.append(f"(type({v}) is str and {v} in ch{i})")
         elif tp is bool:
             terms.append(f"type({v}) is bool")
-        elif typing.get_origin(tp) is tuple and typing.get_args(tp)[0] is float:
+        elif inner is float:
             env[f"lo{i}"], env[f"hi{i}"] = lo, hi
             terms.append(f"_float_items_ok({v}, lo{i}, hi{i})")
+        elif inner is int:
+            assert lo is not None and hi is not None
+            env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
+            terms.append(f"(type({v}) is tuple and (not {v} or (ONLY_INT.issuperset(map(type, {v})) "
+                         f"and lo{i} <= min({v}) and max({v}) <= hi{i})))")
+        elif inner is str and "choices" not in meta:
+            terms.append(f"(type({v}) is tuple and ONLY_STR.issuperset(map(type, {v})))")
         else:
             env[f"q{i}"] = per_field[i]
             terms.append(f"q{i}({v})")
@@ -315,11 +333,60 @@ def encode(msg: Any, *, limits: WireLimits | None = None) -> bytes:
     plan = _PLANS.get(cls) or _plan(cls)
     values = plan.getter(msg)
     _validate_values(plan, msg, values)
+    if limits is None:
+        wire = _WIRE.get(cls) or _wire_layout(cls, plan)
+        flat = wire.template.copy()
+        flat[1::2] = values
+        try:
+            packed: bytes = _packer().pack(flat)
+        except (OverflowError, TypeError, ValueError):
+            pass                         # pack_body below names the field msgpack cannot represent
+        else:
+            return wire.prefix + packed[wire.skip:]
     body: dict[str, Any] = dict(zip(plan.wire_keys, (cls.SCHEMA_NAME, cls.SCHEMA_VERSION, *values)))
     raw = pack_body(cls.SCHEMA_NAME, body)
     if limits is not None:
         _check_limits(cls.SCHEMA_NAME, body, limits, len(raw))
     return raw
+
+
+@dataclass(frozen=True)
+class _WireLayout:
+    """How ``encode`` packs one message class without building a dict per message.
+
+    A msgpack map is its header followed by key, value, key, value ...; an array of the same
+    keys and values interleaved is an array header followed by the same bytes. So the fields
+    are packed as the list [key1, value1, key2, value2, ...] (one C call), its array header
+    (``skip`` bytes) is dropped, and ``prefix`` - the map header and the constant
+    "schema"/"schema_version" entries - is put in front: byte for byte what packing the map
+    gives (tests/test_codec_encode_quick.py compares the two for every message type)."""
+
+    template: list[Any]        # [key1, None, key2, None, ...]: the field keys, values to fill in
+    prefix: bytes              # map header + "schema": name + "schema_version": version
+    skip: int                  # bytes of the packed list's array header
+
+
+_WIRE: dict[type[Any], _WireLayout] = {}   # a cache, filled on first encode of each class
+_PACKERS = threading.local()               # one msgpack Packer per thread (a Packer is not thread-safe)
+
+
+def _packer() -> msgpack.Packer:
+    packer: msgpack.Packer | None = getattr(_PACKERS, "packer", None)
+    if packer is None:
+        packer = _PACKERS.packer = msgpack.Packer(use_bin_type=True)
+    return packer
+
+
+def _wire_layout(cls: type[Any], plan: "_Plan") -> _WireLayout:
+    keys = plan.wire_keys[2:]
+    template: list[Any] = [None] * (2 * len(keys))
+    template[0::2] = keys
+    n_entries = len(keys) + 2
+    header = msgpack.packb({i: 0 for i in range(n_entries)})[:-2 * n_entries]     # keys and values 0..: 1 byte each
+    constant = msgpack.packb(["schema", cls.SCHEMA_NAME, "schema_version", cls.SCHEMA_VERSION], use_bin_type=True)
+    skip = len(msgpack.packb([0] * len(template))) - len(template)
+    layout = _WIRE[cls] = _WireLayout(template, header + constant[1:], skip)
+    return layout
 
 
 def _map_size(payload: bytes | bytearray | memoryview) -> int | None:
