@@ -91,3 +91,21 @@ def test_setback_schedule_holds_room_limits_outside_hours():
     assert cold.supply_temp_c == 30.0 and cold.room_flow_m3_s.sum() > 0.236   # heats towards 18.5 degC
     day = c.decide(obs(10.0, t_oc=17.0))
     assert day.supply_temp_c == 20.0 and day.room_flow_m3_s.sum() == pytest.approx(5 * 0.236)  # paper values 09-18
+
+
+def test_clip_unit_is_numpys_clip_bit_for_bit() -> None:
+    """The SPOT heater duty's clip to [0, 1] equals float(np.clip(x, 0, 1)) for every float,
+    signed zeros, infinities and NaN included (recordings are pinned byte for byte)."""
+    import math
+
+    import numpy as np
+
+    from thermalsim.services.spot.core import clip_unit
+
+    rng = np.random.default_rng(3)
+    values = [-0.0, 0.0, 1.0, -1.0, 2.0, math.inf, -math.inf, 5e-324, -5e-324, 1.0 - 1e-16, 1.0 + 2e-16,
+              *rng.normal(0.5, 1.0, 2000).tolist()]
+    for x in values:
+        want = float(np.clip(x, 0.0, 1.0))
+        assert clip_unit(x).hex() == want.hex(), x
+    assert math.isnan(clip_unit(math.nan)) and math.isnan(float(np.clip(math.nan, 0.0, 1.0)))

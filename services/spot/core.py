@@ -40,7 +40,14 @@ def heater_duty(t_oc_c: float, t_un_c: float, t_low_c: float, *, alpha_in_kw_k: 
     """Heater duty [0..1] for an occupied room (see module docstring)."""
     t_set = t_low_c + margin_k
     s_ss = (alpha_in_kw_k * (t_set - t_un_c) - q_oc_kw) / q_he_kw
-    return float(np.clip(s_ss + gain_per_k * (t_set - t_oc_c), 0.0, 1.0))
+    return clip_unit(float(s_ss + gain_per_k * (t_set - t_oc_c)))
+
+
+def clip_unit(x: float) -> float:
+    """``float(np.clip(x, 0.0, 1.0))`` for one float, bit for bit, without numpy's dispatch:
+    a bound replaces x only when x is strictly beyond it (so NaN and -0.0 pass unchanged)."""
+    x = 0.0 if x < 0.0 else x
+    return 1.0 if x > 1.0 else x
 
 
 class SpotCore(ServiceCore):
