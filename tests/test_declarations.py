@@ -193,3 +193,26 @@ def test_observers_see_every_message_as_it_streams(make_scenario, tmp_path):
     assert energy[0] == pytest.approx(float(run.power_kw.sum()) * 30 / 3600, rel=1e-12)
     ticks_of_ahu = [k for t, k in seen if t == "plant/ahu"]
     assert ticks_of_ahu == sorted(ticks_of_ahu) == list(range(120))    # in simulated-time order per topic
+
+
+def test_the_steppers_precomputed_schedule_is_the_declarations_readiness_rule(tmp_path) -> None:
+    """Stepper's schedule (built once, a day long for the logger) equals ``required_at`` tick by
+    tick for every service of a run with every kind of rate (every tick, decision period, day)
+    and lag (a command delay of 3 ticks)."""
+    from thermalsim.runtime.plan import build_plan
+    from thermalsim.runtime.stepper import Stepper
+    from thermalsim.scenario import bundled_scenario_path, load_scenario
+
+    delayed = tmp_path / "delayed.toml"
+    text = bundled_scenario_path("winter-day").read_text()
+    delayed.write_text(text.replace("[plant]", "[plant]\ncommand_delay_ticks = 3") if "[plant]" in text
+                       else text + "\n[plant]\ncommand_delay_ticks = 3\n")
+    for sc in (load_scenario("winter-day"), load_scenario(delayed)):
+        plan = build_plan(sc)
+        for name in plan.names:
+            spec = plan.spec(name)
+            st = Stepper(object(), spec, sc.n_ticks)  # type: ignore[arg-type]
+            fresh = spec.with_inputs(spec.inputs)          # an empty required_at cache
+            for k in range(0, 2 * spec.period_ticks + spec.max_lag_ticks + 3):
+                assert st.required(k) == fresh.required_at(k), (name, k)
+    assert load_scenario(delayed).command_delay_ticks == 3

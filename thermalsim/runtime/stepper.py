@@ -44,7 +44,7 @@ class Stepper:
         self._keep = spec.max_lag_ticks
         # the readiness rule of every tick, precomputed from the declaration
         self._period = spec.period_ticks
-        self._schedule = [spec.required_at(k) for k in range(self._keep, self._keep + self._period)]
+        self._schedule = _schedule(spec, self._keep, self._period)
         self._outputs = {o.topic for o in spec.outputs}
         self._inputs = {i.topic for i in spec.inputs}
         self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
@@ -166,3 +166,19 @@ class Stepper:
                 raise RuntimeError(f"service {self.name!r} published {topic!r} stamped tick {msg.tick} from "
                                    f"{msg.source!r} while at tick {tick}")
         return outs
+
+
+def _schedule(spec: ServiceSpec, first: int, period: int) -> list[tuple[tuple[str, int], ...]]:
+    """``[spec.required_at(k) for k in range(first, first + period)]`` (ticks past every lag),
+    built without the per-tick scan of every input: ticks where only the every-tick inputs are
+    due share one tuple (a recorder's period is a day: 2,880 ticks, ~20 inputs)."""
+    ins = [(i.topic, i.lag_ticks, i.rate.period_ticks, i.rate.offset_ticks) for i in spec.inputs]
+    always = tuple((t, lag) for t, lag, p, _ in ins if p == 1)
+    periodic = [(p, o) for _, _, p, o in ins if p > 1]
+    out = []
+    for k in range(first, first + period):
+        if any(k % p == o for p, o in periodic):
+            out.append(tuple((t, lag) for t, lag, p, o in ins if k % p == o))
+        else:
+            out.append(always)
+    return out
