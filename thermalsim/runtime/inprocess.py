@@ -68,19 +68,7 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     # per topic: whether the recorder needs its bytes, and the receivers' offer methods
     delivery = {topic: (topic in recorded, tuple(st.offer for st in sts)) for topic, sts in readers.items()}
 
-    def route(topic: str, msg: Any) -> None:
-        needs_bytes, offers = delivery[topic]
-        if needs_bytes:
-            raw: bytes | None = encode(msg)          # validates; the recorder needs the bytes
-        else:
-            validate(msg)
-            raw = None
-        for offer in offers:
-            offer(topic, msg, raw)
-        for watch in watchers:
-            watch(topic, msg)
-
-    pace = recorders[0] if recorders else None
+    pace = recorders[0]
     status, reason = "complete", ""
     bar = tqdm(total=n, desc=f"{sc.name} (in-process)", unit="tick", disable=not progress, mininterval=0.5)
     reported = 0
@@ -88,19 +76,32 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
         grant = min(window_ticks, n)
         while True:
             progressed = False
+            low = n
             for st in steppers:
-                if not st.fresh and st.granted == grant:
-                    continue                 # nothing new for it since it last stopped
-                st.granted = grant
-                before = (st.next_tick, st.released)
-                for topic, msg in st.advance(grant):
-                    route(topic, msg)
-                progressed = progressed or (st.next_tick, st.released) != before
-            low = min(st.next_tick for st in steppers)
-            done_through = pace.next_tick if pace is not None else low
+                if st.fresh or st.granted != grant:     # else nothing new for it since it last stopped
+                    st.granted = grant
+                    tick_before, released_before = st.next_tick, st.released
+                    for topic, msg in st.advance(grant):
+                        # route: validate once (by encoding, where the recorder needs the bytes),
+                        # then hand the object to every reader, then to the observers
+                        needs_bytes, offers = delivery[topic]
+                        if needs_bytes:
+                            raw: bytes | None = encode(msg)
+                        else:
+                            validate(msg)
+                            raw = None
+                        for offer in offers:
+                            offer(topic, msg, raw)
+                        for watch in watchers:
+                            watch(topic, msg)
+                    if not progressed and (st.next_tick != tick_before or st.released != released_before):
+                        progressed = True
+                if st.next_tick < low:
+                    low = st.next_tick
+            done_through = pace.next_tick
             if done_through > reported:
-                for k in range(reported, done_through):
-                    if on_tick:
+                if on_tick:
+                    for k in range(reported, done_through):
                         on_tick(k)
                 bar.update(done_through - reported)
                 reported = done_through

@@ -50,6 +50,10 @@ class Stepper:
         self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
         #: something arrived since ``advance`` last stopped for want of inputs
         self.fresh = True
+        # a core that keeps ServiceCore's release (it publishes nothing then) is not called for it
+        self._releases = getattr(type(core), "release", ServiceCore.release) is not ServiceCore.release
+        if self.records_all:
+            self.offer = self._record_offer          # type: ignore[method-assign]  # a recorder keeps all
         #: the grant it last advanced to (a driver's bookkeeping)
         self.granted = -1
 
@@ -65,9 +69,6 @@ class Stepper:
         if tick >= self.n_ticks:
             raise Rejected(f"tick {tick} is beyond the run's last tick {self.n_ticks - 1}")
         self.fresh = True
-        if self.records_all:
-            self._record(topic, msg, raw)
-            return
         if tick < self.next_tick - self._keep:
             return                       # already stepped past it (e.g. a rate the core does not need)
         bucket = self._by_tick.get(tick)
@@ -77,10 +78,14 @@ class Stepper:
             raise Rejected(f"duplicate message on '{topic}' for tick {tick} (the first one is kept)")
         bucket[topic] = msg
 
-    def _record(self, topic: str, msg: Any, raw: bytes | None) -> None:
+    def _record_offer(self, topic: str, msg: Any, raw: bytes | None = None) -> None:
+        """``offer`` of a recorder (bound in its place at construction): keep the message and its bytes."""
+        tick = msg.tick
+        if tick >= self.n_ticks:
+            raise Rejected(f"tick {tick} is beyond the run's last tick {self.n_ticks - 1}")
+        self.fresh = True
         if raw is None:
             raw = encode(msg)
-        tick = msg.tick
         scheduled = topic in self._inputs
         if tick < self.next_tick:
             if scheduled:
@@ -93,7 +98,10 @@ class Stepper:
             if topic in bucket:
                 raise Rejected(f"duplicate message on '{topic}' for tick {tick} (the first one is kept)")
             bucket[topic] = msg
-        self._records.setdefault(tick, []).append((topic, type(msg), raw, msg.sim_time_s))
+        records = self._records.get(tick)
+        if records is None:
+            records = self._records[tick] = []
+        records.append((topic, type(msg), raw, msg.sim_time_s))
 
     def record_rejection(self, topic: str, reason: str) -> None:
         """A recorder keeps a trace of a message it refused (an ErrorReport at its next tick)."""
@@ -129,22 +137,25 @@ class Stepper:
         limit = until if until < self.n_ticks else self.n_ticks
         self.fresh = False
         core, by_tick, keep, records_all = self.core, self._by_tick, self._keep, self.records_all
+        schedule, period, allowed = self._schedule, self._period, self._allowed
         k = self.next_tick
         while k < limit:
             if not self.released:
-                released = core.release(k)
-                if released:
-                    out += self._checked(released, k)
+                if self._releases:
+                    released = core.release(k)
+                    if released:
+                        self._check(released, k)
+                        out += released
                 self.released = True
             # ready(): every input the declaration requires at tick k is in (inlined: per tick)
-            for topic, lag in (self._schedule[(k - keep) % self._period] if k >= keep else self.spec.required_at(k)):
+            for topic, lag in (schedule[(k - keep) % period] if k >= keep else self.spec.required_at(k)):
                 bucket = by_tick.get(k - lag)
                 if bucket is None or topic not in bucket:
                     return out
-            inputs = TickInputs(k, by_tick, self._allowed, self._records.pop(k, []) if records_all else None)
-            stepped = core.step(k, inputs)
+            stepped = core.step(k, TickInputs(k, by_tick, allowed, self._records.pop(k, []) if records_all else None))
             if stepped:
-                out += self._checked(stepped, k)
+                self._check(stepped, k)
+                out += stepped
             by_tick.pop(k - keep, None)
             k = self.next_tick = k + 1
             self.released = False
@@ -158,14 +169,15 @@ class Stepper:
             self._records.clear()
         self.core.finish(status, reason)
 
-    def _checked(self, outs: list[Outbound], tick: int) -> list[Outbound]:
+    def _check(self, outs: list[Outbound], tick: int) -> None:
+        """A core publishes only its declared outputs, stamped with its name and the tick."""
+        outputs, name = self._outputs, self.name
         for topic, msg in outs:
-            if topic not in self._outputs:
-                raise RuntimeError(f"service {self.name!r} published {topic!r}, which it does not declare")
-            if msg.tick != tick or msg.source != self.name:
-                raise RuntimeError(f"service {self.name!r} published {topic!r} stamped tick {msg.tick} from "
+            if topic not in outputs:
+                raise RuntimeError(f"service {name!r} published {topic!r}, which it does not declare")
+            if msg.tick != tick or msg.source != name:
+                raise RuntimeError(f"service {name!r} published {topic!r} stamped tick {msg.tick} from "
                                    f"{msg.source!r} while at tick {tick}")
-        return outs
 
 
 def _schedule(spec: ServiceSpec, first: int, period: int) -> list[tuple[tuple[str, int], ...]]:
