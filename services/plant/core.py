@@ -96,7 +96,9 @@ class PlantCore(ServiceCore):
         self.command_until = -1
         self.applied: tuple[float, float, np.ndarray, list[str]] = (0.0, 0.0, np.zeros(len(self.rooms)), [])
         self.spot_topics = tuple(f"spot/{r}/command" for r in self.rooms) if sc.spot_enabled else ()
-        self.no_heater = np.zeros(len(self.rooms))
+        self.no_heater = [0.0] * len(self.rooms)
+        # what a command puts on the wire, formed once per command (it holds for valid_ticks)
+        self._applied_flows: tuple[np.ndarray | None, tuple[float, ...], str] = (None, (), "")
 
     def _initial_state(self) -> RoomState:
         return RoomState.uniform(len(self.rooms), self.sc.initial_temp_c)
@@ -134,18 +136,19 @@ class PlantCore(ServiceCore):
         elif self.command is None or tick >= self.command_until:
             raise RuntimeError(f"tick {tick}: no valid controller command (last valid until {self.command_until})")
         u, r, flows, clipped = self.applied
-        heater = (np.array([inputs.get(t).heater_duty for t in self.spot_topics]) if self.spot_topics
-                  else self.no_heater)
+        if self._applied_flows[0] is not flows:
+            self._applied_flows = (flows, tuple(flows.tolist()), "; ".join(clipped))
+        _, flow_values, clip_note = self._applied_flows
+        heater = [inputs.get(t).heater_duty for t in self.spot_topics] if self.spot_topics else self.no_heater
         t_out = inputs.get("weather/actual").t_out_c
         result = self.kernel.step(self.state, PlantInputs(
-            supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flows, t_out_c=t_out,
-            occupied=np.asarray(occ_msg.occupied, dtype=float), heater_duty=heater))
+            supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=list(flow_values), t_out_c=t_out,
+            occupied=list(occ_msg.occupied), heater_duty=heater))
         self.state = result.state
         p = result.power
-        flow_values = tuple(flows.tolist())
         return [("plant/ahu", AhuState(
             **self.header(tick), supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flow_values,
             total_flow_m3_s=result.total_flow_m3_s, t_out_c=float(t_out), t_mixed_c=p.t_mixed_c, t_coil_c=p.t_coil_c,
             heating_kw=p.heating_kw, cooling_kw=p.cooling_kw, fan_kw=p.fan_kw, spot_heater_kw=p.spot_heater_kw,
-            power_kw=p.total_kw, clipped="; ".join(clipped),
+            power_kw=p.total_kw, clipped=clip_note,
         ))]

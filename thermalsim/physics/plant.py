@@ -43,14 +43,15 @@ IDLE_ROOM_FLOW_M3_S = 0.0
 
 @dataclass(frozen=True)
 class PlantInputs:
-    """What acts on the building over one tick [t_k, t_k + tau) (arrays in room order)."""
+    """What acts on the building over one tick [t_k, t_k + tau), in room order: arrays, or lists
+    of Python numbers (the plant service passes its messages' values as lists)."""
 
     supply_temp_c: float            # applied supply-air temperature u [degC]
     recirc_fraction: float          # applied recirculated fraction r [-]
-    room_flow_m3_s: np.ndarray      # applied flow into each room v [m^3/s]
+    room_flow_m3_s: ArrayLike       # applied flow into each room v [m^3/s]
     t_out_c: float                  # outdoor temperature T_ex [degC]
-    occupied: np.ndarray            # actual occupancy O [0/1]
-    heater_duty: np.ndarray         # SPOT heater duty S_he [0..1]
+    occupied: ArrayLike             # actual occupancy O [0/1]
+    heater_duty: ArrayLike          # SPOT heater duty S_he [0..1]
 
 
 @dataclass(frozen=True)
@@ -72,9 +73,9 @@ class Measurements:
 
 
 def _mean(x: np.ndarray) -> float:
-    """``np.mean`` of a 1-D float array - the same sum (``np.add.reduce``) and division by the
-    count, bit for bit - without its per-call dispatch (a tick calls it twice)."""
-    return float(np.add.reduce(x) / x.size)
+    """``np.mean`` of a 1-D float array - the same sum (``np.add.reduce``, see ``_sum``) and
+    division by the count, bit for bit - without numpy's per-call dispatch."""
+    return _sum(x.tolist()) / x.size
 
 
 def measure(state: RoomState) -> Measurements:
@@ -95,7 +96,13 @@ def _sum(values: list[float]) -> float:
 
 
 def _floats(x: ArrayLike, n: int, name: str) -> list[float]:
-    """One value per room as Python numbers (an array's ``tolist``; a scalar repeated)."""
+    """One value per room as Python numbers (an array's ``tolist``; a scalar repeated; a list
+    as it is: its elements must be Python floats or ints - int arithmetic with a float is the
+    float arithmetic of the converted int)."""
+    if type(x) is list:
+        if len(x) != n:
+            raise ValueError(f"{name} has {len(x)} values; the plant has {n} rooms")
+        return x
     values = np.asarray(x, dtype=float)
     if values.ndim == 0:
         return [float(values)] * n
