@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import random
 import subprocess
 import sys
 
@@ -108,12 +109,17 @@ def test_batched_mcap_writes_give_the_same_bytes(tmp_path):
             yield ("thermalsim/r/spot/room1/command", SpotCommand,
                    encode(SpotCommand(run_id="r", tick=k, sim_time_s=30 * k, source="spot-room1", room_id="room1",
                                       fan_speed_m_s=0.0, heater_duty=k / 300, mode="heater")), 30 * k)
+            if k >= 150 and k % 3 == 0:       # a channel first seen mid-batch, mid-run
+                yield ("thermalsim/r/spot/room2/command", SpotCommand,
+                       encode(SpotCommand(run_id="r", tick=k, sim_time_s=30 * k, source="spot-room2", room_id="room2",
+                                          fan_speed_m_s=0.0, heater_duty=0.5, mode="heater")), 30 * k)
 
     paths = []
     for how in ("one", "many"):
         rec = McapRecorder(tmp_path / f"{how}.mcap", library="test", flush_every_ticks=7)
         rec._writer._Writer__chunk_size = 2000          # small chunks: the size limit is crossed too
         batch = list(messages())
+        random.Random(3).shuffle(batch)                 # times out of order within a batch, too
         for k in range(0, len(batch), 10):
             part = batch[k:k + 10]
             if how == "one":
@@ -125,4 +131,4 @@ def test_batched_mcap_writes_give_the_same_bytes(tmp_path):
         paths.append(rec.finish("complete"))
     assert paths[0].read_bytes() == paths[1].read_bytes()
     msgs, _meta, finished = read_recording(paths[1])
-    assert finished and len(msgs) == 600
+    assert finished and len(msgs) == 650

@@ -128,39 +128,65 @@ class McapRecorder:
         channels, seqs = self._channels, self._seq
         indices = chunk.message_indices          # cleared by a chunk's reset(), never replaced
         out = chunk.record_writer._buffer        # replaced when a chunk ends: re-read after one may have
+        pos = out.tell()
+        last_s: float | None = None
+        t_ns = 0
+        # the batch's time span and count go into the file statistics and the chunk once, at the
+        # end or before anything that may end the chunk (``flush``), as add_message would leave them
+        n = written = 0
+        lo = hi = 0
+
+        def flush() -> None:
+            if not n:
+                return
+            if stats.message_count == 0 or lo < stats.message_start_time:
+                stats.message_start_time = lo
+            if hi > stats.message_end_time:
+                stats.message_end_time = hi
+            stats.message_count += n
+            if chunk.num_messages == 0 or lo < chunk.message_start_time:
+                chunk.message_start_time = lo
+            if hi > chunk.message_end_time:
+                chunk.message_end_time = hi
+            chunk.num_messages += n
+
         for topic, msg_type, payload, sim_time_s in records:
             cid = channels.get(topic)
             if cid is None:
+                flush()
+                n = 0
                 cid = self._channel(topic, msg_type)
                 out = chunk.record_writer._buffer    # registering may have ended the chunk
+                pos = out.tell()
             seq = seqs.get(cid, 0)
             seqs[cid] = seq + 1
-            t_ns = int(round(sim_time_s * NS_PER_S))
-            if stats.message_count == 0:
-                stats.message_start_time = t_ns
-            elif t_ns < stats.message_start_time:
-                stats.message_start_time = t_ns
-            if t_ns > stats.message_end_time:
-                stats.message_end_time = t_ns
+            if sim_time_s != last_s:             # a tick's messages share their time stamp
+                last_s = sim_time_s
+                t_ns = int(round(sim_time_s * NS_PER_S))
+            if not n:
+                lo = hi = t_ns
+            elif t_ns < lo:
+                lo = t_ns
+            elif t_ns > hi:
+                hi = t_ns
+            n += 1
+            written += 1
             counts[cid] += 1
-            stats.message_count += 1
-            if chunk.num_messages == 0:
-                chunk.message_start_time = t_ns
-            elif t_ns < chunk.message_start_time:
-                chunk.message_start_time = t_ns
-            if t_ns > chunk.message_end_time:
-                chunk.message_end_time = t_ns
             index = indices.get(cid)
             if not index:
                 index = indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
-            index.records.append((t_ns, out.tell()))
-            chunk.num_messages += 1
+            index.records.append((t_ns, pos))
             out.write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
             out.write(payload)
-            self.n_messages += 1
-            if out.tell() > chunk_size:
+            pos += 31 + len(payload)             # the record: 9-byte opcode and length, 22 + payload
+            if pos > chunk_size:
+                flush()
+                n = 0
                 finalize()
                 out = chunk.record_writer._buffer
+                pos = out.tell()
+        flush()
+        self.n_messages += written
 
     def tick_done(self, tick: int) -> None:
         if tick - self._last_flush_tick >= self.flush_every_ticks:
