@@ -11,7 +11,6 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-from thermalsim.analysis.plot import plot_run
 from thermalsim.analysis.timeseries import write_timeseries
 from thermalsim.metrics.iso import IsoAssumptions, iso_assumptions
 from thermalsim.metrics.kpis import ComfortSeries, KpiAccumulator, comfort_series, room_limits_of, warmup_days_of
@@ -146,6 +145,8 @@ def report(run: RunData, out_dir: str | Path, *, timeseries_format: str = "csv",
     if timeseries:
         write_timeseries(run, out / f"timeseries.{timeseries_format}", comfort=comfort)
     if plot:
+        from thermalsim.analysis.plot import plot_run    # matplotlib only when a plot is drawn
+
         plot_run(run, out / "plot.png", kpis=kpis, comfort=comfort)
     write_kpis_json(out / "kpis.json", _with_pacing(kpis_document(acc, run.run_id, run.complete), run))
     return kpis
