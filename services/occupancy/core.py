@@ -80,7 +80,7 @@ class OccupancyCore(ServiceCore):
         hdr = self.header(tick)
         actual = self.injector.actual_at(tick)
         out: list[Outbound] = [("occupancy/actual", OccupancyActual(
-            **hdr, room_ids=self.rooms, occupied=tuple(int(actual[r]) for r in self.rooms)))]
+            **hdr, room_ids=self.rooms, occupied=tuple([int(actual[r]) for r in self.rooms])))]
         if tick % TICKS_PER_DAY == 0:
             out.append(("occupancy/day-plan", self.day_plan(tick // TICKS_PER_DAY, hdr)))
         if tick % self.period == 0:

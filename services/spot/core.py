@@ -19,7 +19,7 @@ import numpy as np
 
 from thermalsim.physics.comfort import FAN_MAX_USEFUL_M_S, P1, fan_speed_for_effect, linear_pmv
 from thermalsim.protocols import OccupancyActual, RoomStates, SpotCommand
-from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
+from thermalsim.runtime.core import TICK_S, Outbound, ServiceContext, ServiceCore, TickInputs
 from thermalsim.runtime.declare import EVERY_TICK, Input, Output, ServiceSpec, service_spec
 
 SPOT_MARGIN_K = 0.25
@@ -92,5 +92,6 @@ class SpotCore(ServiceCore):
             duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self.band.t_low_c, alpha_in_kw_k=p.alpha_in_kw_k,
                                q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw)
             mode = "heater" if duty > 0 else "off"
-        msg = SpotCommand(**self.header(tick), room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
+        msg = SpotCommand(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+                          room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
         return [(self.topic, msg)]

@@ -59,6 +59,12 @@ class TickInputs:
         self.records = records if records is not None else []
 
     def get(self, topic: str, lag: int = 0) -> Any:
+        if lag == 0 and (topic, 0) in self._allowed:     # the common case, without the error paths
+            bucket = self._by_tick.get(self.tick)
+            if bucket is not None:
+                msg = bucket.get(topic)
+                if msg is not None:
+                    return msg
         if (topic, lag) not in self._allowed:
             raise InputError(f"input {topic!r} (lag {lag}) is not declared")
         try:
