@@ -41,6 +41,7 @@ class WeatherCore(ServiceCore):
         horizon_s = scenario.horizon_steps * self.step_s
         self.actual_c = temperature_at_ticks(self.weather, scenario.sim_start, scenario.n_ticks, TICK_S,
                                              extra_s=horizon_s)
+        self.actual_values_c: list[float] = self.actual_c.tolist()      # float(actual_c[k]) for every k
         per = scenario.decision_period_ticks
         n_steps = -(-scenario.n_ticks // per) + scenario.horizon_steps
         self.forecast_grid_c = forecast_means(self.weather, scenario.sim_start, n_steps, self.step_s, tick_s=TICK_S)
@@ -63,7 +64,7 @@ class WeatherCore(ServiceCore):
 
     def release(self, tick: int) -> list[Outbound]:
         hdr = self.header(tick)
-        out: list[Outbound] = [("weather/actual", WeatherActual(**hdr, t_out_c=float(self.actual_c[tick])))]
+        out: list[Outbound] = [("weather/actual", WeatherActual(**hdr, t_out_c=self.actual_values_c[tick]))]
         if tick % self.sc.decision_period_ticks == 0:
             out.append(("weather/forecast", WeatherForecast(
                 **hdr, step_s=self.step_s, t_out_c=tuple(float(x) for x in self.forecast(tick)),

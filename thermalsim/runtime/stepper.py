@@ -52,6 +52,7 @@ class Stepper:
         self.fresh = True
         # a core that keeps ServiceCore's release (it publishes nothing then) is not called for it
         self._releases = getattr(type(core), "release", ServiceCore.release) is not ServiceCore.release
+        self._steps = getattr(type(core), "step", ServiceCore.step) is not ServiceCore.step   # (sources do not)
         if self.records_all:
             self.offer = self._record_offer          # type: ignore[method-assign]  # a recorder keeps all
         #: the grant it last advanced to (a driver's bookkeeping)
@@ -152,10 +153,12 @@ class Stepper:
                 bucket = by_tick.get(k - lag)
                 if bucket is None or topic not in bucket:
                     return out
-            stepped = core.step(k, TickInputs(k, by_tick, allowed, self._records.pop(k, []) if records_all else None))
-            if stepped:
-                self._check(stepped, k)
-                out += stepped
+            if self._steps:
+                stepped = core.step(k, TickInputs(k, by_tick, allowed, self._records.pop(k, []) if records_all
+                                                  else None))
+                if stepped:
+                    self._check(stepped, k)
+                    out += stepped
             by_tick.pop(k - keep, None)
             k = self.next_tick = k + 1
             self.released = False
