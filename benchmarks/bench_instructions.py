@@ -4,9 +4,9 @@ CPU time on a machine shared with other work moves by 10-30 % between identical 
 and core contention); the instruction count does not (< 0.5 %). Each runtime is run under
 valgrind's callgrind with instrumentation off (valgrind's plain speed) through imports, data
 loading and one warm run, then on for exactly one ``run_inprocess`` (cores built, loop,
-recording finished) - the same work ``bench_sim_speed.py`` times as "CPU" of an in-process
-run. A baseline git ref is laid out as the installed package (``bench_sim_speed.build_overlay``).
-Needs ``valgrind`` on PATH; a winter day takes ~1-2 min per runtime (the instrumented part
+recording finished); a second process counts building the cores alone, and the loop is the
+difference - what ``bench_sim_speed.py`` reports as "loop CPU". A baseline git ref is laid out as the installed package (``bench_sim_speed.build_overlay``).
+Needs ``valgrind`` on PATH; a winter day takes a few minutes per runtime (the instrumented part
 runs ~50x slower than native).
 
     python benchmarks/bench_instructions.py [--scenario winter-day] [--baseline-ref REF] [--no-baseline]
@@ -29,11 +29,17 @@ from bench_sim_speed import build_overlay  # noqa: E402
 DEFAULT_BASELINE_REF = "52b0fdb"
 
 DRIVER = r'''
-import os, subprocess, sys, tempfile
+import importlib, os, subprocess, sys, tempfile
 from pathlib import Path
+import thermalsim.runtime.plan as plan_mod
 from thermalsim.runtime.inprocess import run_inprocess
 from thermalsim.scenario import load_scenario
-sc = load_scenario(sys.argv[1])
+scenario, part = sys.argv[1], sys.argv[2]
+sc = load_scenario(scenario)
+try:                                   # runtimes before the pool memo have none
+    memo = getattr(importlib.import_module("thermalsim.occupancy.setup"), "PROCESS_POOL_MEMO", None)
+except ImportError:
+    memo = None
 
 def instrument(state):
     # callgrind_control talks to this process through files valgrind polls while it runs code:
@@ -45,22 +51,34 @@ def instrument(state):
         raise SystemExit(f"callgrind_control --instr={state} failed ({p.returncode})")
 
 with tempfile.TemporaryDirectory() as tmp:
-    run_inprocess(sc, Path(tmp) / "warm.mcap", progress=False)
+    run_inprocess(sc, Path(tmp) / "warm.mcap", progress=False)      # data caches warm, as a first run leaves them
+    if memo is not None:
+        memo.clear()                   # a single run builds its own occupancy pool (bench_sim_speed.py)
     instrument("on")
-    run_inprocess(sc, Path(tmp) / "run.mcap", progress=False)
+    if part == "run":
+        run_inprocess(sc, Path(tmp) / "run.mcap", progress=False)
+    else:                              # building the cores only: the run's start-up
+        p = plan_mod.build_plan(sc)
+        cores = [p.make_core(n, sc, sc.run_id, Path(tmp) / "cores.mcap" if p.spec(n).records_all else None)
+                 for n in p.names]
     instrument("off")
+    if part != "run":
+        for core in cores:
+            rec = getattr(core, "recorder", None)
+            if rec is not None:
+                rec.finish("aborted")
 print("N_TICKS", sc.n_ticks)
 '''
 
 
-def count(scenario: str, pythonpath: str | None) -> tuple[int, int]:
-    """(instructions of one run, its ticks)."""
+def count(scenario: str, part: str, pythonpath: str | None) -> tuple[int, int]:
+    """(instructions of one run - ``part`` "run" - or of building its cores - "build", its ticks)."""
     env = dict(os.environ, PYTHONHASHSEED="0")
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
     with tempfile.TemporaryDirectory() as cwd:
         proc = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", "--callgrind-out-file=/dev/null",
-                               sys.executable, "-c", DRIVER, scenario], env=env, cwd=cwd, capture_output=True,
+                               sys.executable, "-c", DRIVER, scenario, part], env=env, cwd=cwd, capture_output=True,
                               text=True)
     got = re.search(r"Collected : (\d+)", proc.stderr)
     ticks = re.search(r"N_TICKS (\d+)", proc.stdout)
@@ -83,12 +101,14 @@ def main() -> None:
             rows.append((f"baseline {args.baseline_ref}", str(build_overlay(args.baseline_ref, Path(tmp) / "base"))))
         results = []
         for label, pypath in rows:
-            instr, n = count(args.scenario, pypath)
-            results.append(instr)
-            print(f"{label:<24} {instr / 1e9:7.3f} G instructions per run, {instr / n / 1e3:8.1f} k per tick "
-                  f"({n} ticks)", flush=True)
+            run, n = count(args.scenario, "run", pypath)
+            build, _ = count(args.scenario, "build", pypath)
+            results.append(run - build)
+            print(f"{label:<24} run {run / 1e9:6.3f} G instructions = start-up (building the cores) "
+                  f"{build / 1e9:6.3f} G + loop {(run - build) / 1e9:6.3f} G ({(run - build) / n / 1e3:6.1f} k per tick, "
+                  f"{n} ticks)", flush=True)
     if len(results) == 2:
-        print(f"this / baseline = {results[0] / results[1]:.3f}")
+        print(f"loop: this / baseline = {results[0] / results[1]:.3f}")
 
 
 if __name__ == "__main__":
