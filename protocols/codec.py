@@ -301,9 +301,8 @@ def _validate_values(plan: "_Plan", msg: Any, values: tuple[Any, ...]) -> None:
     if not plan.quick_all(values):
         for name, check in plan.checkers:
             check(name, getattr(msg, name))
-    post = getattr(msg, "check", None)
-    if post is not None:
-        post()
+    if plan.has_check:                   # the class's cross-field check (looked up once per class)
+        msg.check()
 
 
 def pack_body(schema: str, body: dict[str, Any]) -> bytes:
