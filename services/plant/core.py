@@ -4,7 +4,7 @@ Tick k: ``release(k)`` publishes what the sensors read at t_k (``plant/rooms``: 
 desk and return-air temperatures) and the model's internal state (``plant/state``, for the
 record only); ``step(k)`` waits for the tick-k actual occupancy, outdoor temperature, SPOT
 commands (if SPOT runs) and - on decision ticks - the controller's command, integrates
-[t_k, t_k + 30 s) with ``plant_tick`` and publishes what the AHU did and its power
+[t_k, t_k + 30 s) with the plant kernel (``PlantKernel``) and publishes what the AHU did and its power
 (``plant/ahu``). Commands are clipped to the equipment limits and the clip is reported
 (BOPTEST's convention), never silently applied. A controller's command holds for its
 ``valid_ticks``.
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from thermalsim.physics.plant import (
-    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantInputs, clip_command, measure, plant_tick,
+    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantInputs, PlantKernel, clip_command, measure,
 )
 from thermalsim.physics.thermal import RoomState, euler_stability_limit_s
 from thermalsim.protocols import AhuCommand, AhuState, OccupancyActual, PlantState, RoomStates, SpotCommand, WeatherActual
@@ -89,12 +89,16 @@ class PlantCore(ServiceCore):
         limit = euler_stability_limit_s(b.ahu_params, max_room_flow)
         if TICK_S > limit:
             raise ValueError(f"forward Euler at {TICK_S} s is not stable for this building (limit {limit:.0f} s)")
+        self.kernel = PlantKernel(model=sc.plant_model, tau_s=TICK_S, room_params=self.params,
+                                  ahu_params=self.ahu_params, n_rooms=len(self.rooms))
         self.state = self._initial_state()
         self.command: AhuCommand | None = None
         self.command_until = -1
         self.applied: tuple[float, float, np.ndarray, list[str]] = (0.0, 0.0, np.zeros(len(self.rooms)), [])
         self.spot_topics = tuple(f"spot/{r}/command" for r in self.rooms) if sc.spot_enabled else ()
-        self.no_heater = np.zeros(len(self.rooms))
+        self.no_heater = [0.0] * len(self.rooms)
+        # what a command puts on the wire, formed once per command (it holds for valid_ticks)
+        self._applied_flows: tuple[np.ndarray | None, tuple[float, ...], str] = (None, (), "")
 
     def _initial_state(self) -> RoomState:
         return RoomState.uniform(len(self.rooms), self.sc.initial_temp_c)
@@ -132,20 +136,19 @@ class PlantCore(ServiceCore):
         elif self.command is None or tick >= self.command_until:
             raise RuntimeError(f"tick {tick}: no valid controller command (last valid until {self.command_until})")
         u, r, flows, clipped = self.applied
-        heater = (np.array([inputs.get(t).heater_duty for t in self.spot_topics]) if self.spot_topics
-                  else self.no_heater)
+        if self._applied_flows[0] is not flows:
+            self._applied_flows = (flows, tuple(flows.tolist()), "; ".join(clipped))
+        _, flow_values, clip_note = self._applied_flows
+        heater = [inputs.get(t).heater_duty for t in self.spot_topics] if self.spot_topics else self.no_heater
         t_out = inputs.get("weather/actual").t_out_c
-        result = plant_tick(self.state, PlantInputs(supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flows,
-                                                    t_out_c=t_out, occupied=np.asarray(occ_msg.occupied, dtype=float),
-                                                    heater_duty=heater),
-                            model=self.sc.plant_model, tau_s=TICK_S, room_params=self.params,
-                            ahu_params=self.ahu_params)
+        result = self.kernel.step(self.state, PlantInputs(
+            supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=list(flow_values), t_out_c=t_out,
+            occupied=list(occ_msg.occupied), heater_duty=heater))
         self.state = result.state
         p = result.power
-        flow_values = tuple(flows.tolist())
         return [("plant/ahu", AhuState(
             **self.header(tick), supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flow_values,
             total_flow_m3_s=result.total_flow_m3_s, t_out_c=float(t_out), t_mixed_c=p.t_mixed_c, t_coil_c=p.t_coil_c,
             heating_kw=p.heating_kw, cooling_kw=p.cooling_kw, fan_kw=p.fan_kw, spot_heater_kw=p.spot_heater_kw,
-            power_kw=p.total_kw, clipped="; ".join(clipped),
+            power_kw=p.total_kw, clipped=clip_note,
         ))]
