@@ -220,6 +220,10 @@ class MpcController:
                                            max_lps=int(opts.get("scp_max_lps", 100)),
                                            lp_iteration_limit=int(opts.get("lp_iteration_limit", 20000)),
                                            lp_row_margin_k=float(opts.get("lp_row_margin_k", 0.0)),
+                                           skip_feasible_polish=bool(opts.get("scp_skip_feasible_polish", False)),
+                                           stop_on_reject=bool(opts.get("scp_stop_on_reject", False)),
+                                           tol_rel=float(opts.get("scp_tol_rel", 1e-5)),
+                                           block_after_steps=int(opts.get("scp_block_after_steps", 0)),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:
             from thermalsim.control.mpc.scp_legacy import ScpOptions as LegacyOptions

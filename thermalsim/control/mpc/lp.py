@@ -95,6 +95,12 @@ class LpNumbers:
     penalty_limits: float
     limit_slack_ub: tuple[np.ndarray, np.ndarray] | None = None     # merged limits: (n, H+1) limit-slack bounds
     limit_slack_cost: tuple[np.ndarray, np.ndarray] | None = None
+    # move-blocking rows (layout.move_blocking): V_k - V_{k-1} and S_k - S_{k-1} in [lo, hi] for k = 1..H-1,
+    # [0, 0] where step k continues a block, free where it starts one; (nc, H-1) and (n, H-1)
+    vhold_lo: np.ndarray | None = None
+    vhold_hi: np.ndarray | None = None
+    shold_lo: np.ndarray | None = None
+    shold_hi: np.ndarray | None = None
 
 
 @dataclass
@@ -135,6 +141,7 @@ class LpLayout:
     fan: bool
     robust: bool
     fan_tangent_rows: bool = False             # fan power k_f V^2 as rows of tangents (else linearised in the cost)
+    move_blocking: bool = False                # hold rows on the flows (and heater duty) per block, docs/mpc.md §3
     n_cols: int = 0
     n_rows: int = 0
     cols: dict[str, np.ndarray] = field(default_factory=dict)
@@ -151,12 +158,12 @@ class LpLayout:
     _restrict_memo: tuple | None = None       # the last restriction's pattern (rows by need repeat)
 
     @classmethod
-    def for_problem(cls, pb: MpcProblem, *, fan_tangent_rows: bool = False) -> "LpLayout":
+    def for_problem(cls, pb: MpcProblem, *, fan_tangent_rows: bool = False, move_blocking: bool = False) -> "LpLayout":
         heater = bool(pb.heater_available and not pb.single_region)
         lay = cls(n=pb.n_rooms, h=pb.horizon, channel_rooms=[list(c) for c in pb.channel_rooms],
                   zone_channels=[list(z) for z in pb.zone_channels], heater=heater,
                   fan=bool(pb.fan_available), robust=pb.occupant_heat_comfort == "robust",
-                  fan_tangent_rows=fan_tangent_rows)
+                  fan_tangent_rows=fan_tangent_rows, move_blocking=move_blocking)
         lay._build(pb.room_channel())
         return lay
 
@@ -203,7 +210,12 @@ class LpLayout:
         row_blocks: list[tuple[str, tuple[int, ...]]] = [("dynT", (n, h))]
         if self.heater:
             row_blocks.append(("dynH", (n, h)))
-        row_blocks += [("hold", (h - 1,)), ("mixA", (h,)), ("mixB", (h,)), ("heat", (h,)), ("cool", (h,)),
+        row_blocks.append(("hold", (h - 1,)))
+        if self.move_blocking:
+            row_blocks.append(("vhold", (nc, h - 1)))
+            if self.heater:
+                row_blocks.append(("shold", (n, h - 1)))
+        row_blocks += [("mixA", (h,)), ("mixB", (h,)), ("heat", (h,)), ("cool", (h,)),
                        ("fan", (h, nt if self.fan_tangent_rows else 0)), ("zone", (len(self.multi_zones), h)),
                        ("cLo", comfort_shape), ("cHi", comfort_shape)]
         if not self.merged_limits:
@@ -301,6 +313,12 @@ class LpLayout:
             add("dynH.S", r["dynH"], c["S"])
         add("hold.u1", r["hold"], c["u"][1:])
         add("hold.u0", r["hold"], c["u"][:-1])
+        if self.move_blocking:
+            add("vhold.V1", r["vhold"], c["V"][:, 1:])
+            add("vhold.V0", r["vhold"], c["V"][:, :-1])
+            if self.heater:
+                add("shold.S1", r["shold"], c["S"][:, 1:])
+                add("shold.S0", r["shold"], c["S"][:, :-1])
         add("mixA.m", r["mixA"], c["m"])
         add("mixB.m", r["mixB"], c["m"])
         t_pair = np.concatenate([c["T"][:, :-1], c["T"][:, 1:]], axis=0).T     # (h, 2n): T_jk and T_j,k+1
@@ -367,6 +385,9 @@ class LpLayout:
             "cool.V": np.broadcast_to(x.g_cool * x.du_bar, (nc, h)),
             "zone.V": None,  # type: ignore[dict-item]   # filled per zone below
         }
+        if self.move_blocking:
+            v.update({"vhold.V1": np.ones((nc, h - 1)), "vhold.V0": -np.ones((nc, h - 1)),
+                      "shold.S1": ones_nh[:, 1:], "shold.S0": -ones_nh[:, 1:]})
         if self.fan_tangent_rows:
             v.update({"fan.p": np.ones((h, nt)), "fan.V": np.broadcast_to(-2.0 * x.k_fan * x.v_tangent, (nc, h, nt))})
         if self.heater:
@@ -443,6 +464,12 @@ class LpLayout:
         if self.heater:
             row_lo[r["dynH"]] = row_hi[r["dynH"]] = 0.0
         row_lo[r["hold"]], row_hi[r["hold"]] = x.hold_lo, x.hold_hi
+        if self.move_blocking:
+            if x.vhold_lo is None or x.vhold_hi is None:     # pragma: no cover - a solver bug
+                raise RuntimeError("move-blocking layout without the blocks' row bounds")
+            row_lo[r["vhold"]], row_hi[r["vhold"]] = x.vhold_lo, x.vhold_hi
+            if self.heater:
+                row_lo[r["shold"]], row_hi[r["shold"]] = x.shold_lo, x.shold_hi
         row_lo[r["mixA"]] = sig_tex(x, x.r_min)
         row_lo[r["mixB"]] = -sig_tex(x, x.r_max)
         row_lo[r["heat"]] = -x.g_heat * x.v_bar_total * x.du_bar

@@ -27,6 +27,13 @@ MPC_OPTIONS: dict[str, str] = {
     "lp_row_margin_k": "solver 'lp': rows by need, comfort/limit rows farther than this from their bounds at the "
                        "linearisation point left out of the LP and checked after it (same optimum value) [0 K: off]",
     "scp_polish_first": "exact fixed-flow LP at the start point first [true]",
+    "scp_skip_feasible_polish": "solver 'lp': no start-point LP when the warm start already meets every constraint of "
+                                "the true model [false]",
+    "scp_stop_on_reject": "solver 'lp': stop at the first rejected step whose predicted decrease was below 10x the "
+                          "stopping tolerance [false]",
+    "scp_tol_rel": "solver 'lp': relative stopping tolerance on the predicted decrease (+ 1 Wh) [1e-5]",
+    "scp_block_after_steps": "solver 'lp': move-blocking, flows and heater duty held per clock hour from this step of "
+                             "the horizon on (block ends where their bounds change) [0: off]",
 }
 
 #: options whose value is one of a few names
@@ -39,7 +46,7 @@ MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {
     "horizon_steps": (int, 1), "scp_max_iter": (int, 0), "scp_max_lps": (int, 1), "lp_iteration_limit": (int, 1),
     "time_budget_s": (float, 0.0), "comfort_margin_k": (float, 0.0), "limit_margin_k": (float, 0.0),
     "penalty_comfort_kwh_per_k": (float, 0.0), "penalty_limits_kwh_per_k": (float, 0.0),
-    "lp_row_margin_k": (float, 0.0),
+    "lp_row_margin_k": (float, 0.0), "scp_tol_rel": (float, 0.0), "scp_block_after_steps": (int, 0),
 }
 
 
@@ -55,7 +62,8 @@ def mpc_option_error(name: str, value: object) -> str | None:
             return f"must be {'an integer' if kind is int else 'a number'}, got {value!r}"
         if value < smallest:  # type: ignore[operator]   # a number: checked just above
             return f"must be >= {smallest}, got {value!r}"
-    if name in ("spot_only_occupied", "scp_polish_first") and not isinstance(value, bool):
+    if name in ("spot_only_occupied", "scp_polish_first", "scp_skip_feasible_polish", "scp_stop_on_reject") \
+            and not isinstance(value, bool):
         return f"must be true or false, got {value!r}"
     if name == "model_params" and not isinstance(value, dict):
         return f"must be a table, got {value!r}"

@@ -68,6 +68,12 @@ class PyomoLp:
             setattr(m, name, pyo.Param(K, **mut))
         m.hlo = pyo.Param(range(1, h), **mut)
         m.hhi = pyo.Param(range(1, h), **mut)
+        if lay.move_blocking:
+            m.vhlo = pyo.Param(C, range(1, h), **mut)
+            m.vhhi = pyo.Param(C, range(1, h), **mut)
+            if lay.heater:
+                m.shlo = pyo.Param(J, range(1, h), **mut)
+                m.shhi = pyo.Param(J, range(1, h), **mut)
         m.NT = pyo.Set(initialize=range(len(FAN_TANGENTS_M3_S) + 1))
         m.fan_V = pyo.Param(K, m.NT, **mut)
         m.fan_rhs = pyo.Param(K, m.NT, **mut)
@@ -121,6 +127,12 @@ class PyomoLp:
             m.dynH = pyo.Constraint(J, K, rule=lambda mm, j, k: (
                 mm.H[j, k + 1] - mm.bn[j, k] * mm.H[j, k] - mm.ls[j, k] * mm.S[j, k] == 0.0))
         m.hold = pyo.Constraint(range(1, h), rule=lambda mm, k: pyo.inequality(mm.hlo[k], mm.u[k] - mm.u[k - 1], mm.hhi[k]))
+        if lay.move_blocking:       # flows (and heater duty) held within a block (docs/mpc.md §3, move-blocking)
+            m.vhold = pyo.Constraint(C, range(1, h), rule=lambda mm, c, k: pyo.inequality(
+                mm.vhlo[c, k], mm.V[c, k] - mm.V[c, k - 1], mm.vhhi[c, k]))
+            if heater:
+                m.shold = pyo.Constraint(J, range(1, h), rule=lambda mm, j, k: pyo.inequality(
+                    mm.shlo[j, k], mm.S[j, k] - mm.S[j, k - 1], mm.shhi[j, k]))
         t_sum = {k: sum(m.T[j, k] + m.T[j, k + 1] for j in J) for k in K}
         m.mixA = pyo.Constraint(K, rule=lambda mm, k: mm.mixA_m[k] * mm.mx[k] + mm.mixA_T[k] * t_sum[k] >= mm.mixA_rhs[k])
         m.mixB = pyo.Constraint(K, rule=lambda mm, k: mm.mixB_m[k] * mm.mx[k] + mm.mixB_T[k] * t_sum[k] >= mm.mixB_rhs[k])
@@ -218,6 +230,10 @@ class PyomoLp:
             "llo": x.limit_lo, "lhi": x.limit_hi, "dt": x.dt_h, "Ml": x.penalty_limits,
             "offset": 0.0 if lay.fan_tangent_rows else -x.dt_h * x.k_fan * float(np.sum(x.v_bar_total ** 2)),
         }
+        if lay.move_blocking:
+            vals.update({"vhlo": x.vhold_lo, "vhhi": x.vhold_hi})
+            if lay.heater:
+                vals.update({"shlo": x.shold_lo, "shhi": x.shold_hi})
         if lay.merged_limits:
             assert x.limit_slack_ub is not None and x.limit_slack_cost is not None   # merged limits carry them
             vals.update({"sll_ub": x.limit_slack_ub[0], "slh_ub": x.limit_slack_ub[1],
@@ -252,7 +268,7 @@ class PyomoLp:
             for pos, flat in zip(np.ndindex(idx.shape), idx.ravel()):
                 if name == "hold":
                     key = pos[0] + 1
-                elif name in ("lLo", "lHi"):
+                elif name in ("lLo", "lHi", "vhold", "shold"):
                     key = (pos[0], pos[1] + 1)
                 else:
                     key = pos[0] if len(pos) == 1 else pos

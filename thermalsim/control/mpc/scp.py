@@ -66,6 +66,15 @@ class ScpOptions:
     time_budget_s: float = 60.0        # wall-clock SAFETY NET per solve [s]; firing is reported
     polish: bool = True                # exact fixed-flow LP at the end
     polish_first: bool = True          # exact fixed-flow LP at the start point
+    # skip that LP when the start point (a warm start) already meets every constraint of the true model
+    # (no comfort or room-limit slack, admissible controls): its u and S are then only re-optimised by the
+    # trust-region LP that follows, which moves them too (docs/mpc.md §3, measured effect there)
+    skip_feasible_polish: bool = False
+    # stop at the first rejected trust-region step whose predicted decrease was below
+    # ``reject_stop_factor`` times the stopping tolerance (near the optimum the linear model's predicted
+    # decrease is noise the true model does not confirm; shrinking the radius only confirms it)
+    stop_on_reject: bool = False
+    reject_stop_factor: float = 10.0
     soc_below_ratio: float = 0.75      # second-order correction when the ratio is below this
     soc: bool = True
     # skip a trust-region LP whose predicted decrease the fixed-flow LP's reduced costs already bound below the
@@ -90,6 +99,9 @@ class ScpOptions:
     # the closed loop follows another path (docs/mpc.md §3); 3 K cuts 20/50-room decisions by a quarter
     lp_row_margin_k: float = 0.0
     carry_true_basis: bool = True          # carry HiGHS's basis (else one read off the solution's values)
+    # move-blocking: from this step of the horizon on, the flows (and the SPOT heater duty) are held
+    # within each clock hour, except where their bounds change (occupancy); 0 = off (docs/mpc.md §3)
+    block_after_steps: int = 0
 
 
 @dataclass
@@ -204,7 +216,12 @@ class ScpSolver:
         if self.opt.assembly not in ("numpy", "pyomo"):
             raise ValueError(f"ScpOptions.assembly must be 'numpy' or 'pyomo', got {self.opt.assembly!r}")
         t0 = time.perf_counter()
-        self.layout = LpLayout.for_problem(structure, fan_tangent_rows=self.opt.fan_tangent_rows)
+        if self.opt.block_after_steps < 0:
+            raise ValueError(f"ScpOptions.block_after_steps must be >= 0, got {self.opt.block_after_steps}")
+        if self.opt.block_after_steps and self.opt.certificate:
+            raise ValueError("ScpOptions: the stopping certificate does not support move-blocking")
+        self.layout = LpLayout.for_problem(structure, fan_tangent_rows=self.opt.fan_tangent_rows,
+                                           move_blocking=self.opt.block_after_steps > 0)
         self._pyomo = None
         if self.opt.assembly == "pyomo":
             from thermalsim.control.mpc.pyomo_model import PyomoLp
@@ -230,6 +247,8 @@ class ScpSolver:
         self._run_cpu = 0.0
         self._comfort_of: StaticData | None = None       # the decision whose comfort-row numbers are in _comfort
         self._comfort: tuple = ()
+        self._blocks_of: StaticData | None = None        # the decision whose move blocks are in _blocks
+        self._blocks: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 0), bool), np.zeros((0, 0), bool))
         self.slack_basis_retries = 0      # LPs re-solved from the slack basis after numerical trouble (diagnostics)
 
     def _new_highs(self) -> highspy.Highs:
@@ -291,7 +310,18 @@ class ScpSolver:
             if not sd.new_block[k]:
                 u[k] = u[k - 1]
         s = np.clip(np.asarray(warm.heater_duty, float), 0.0, sd.heater_ub)
+        if self.layout.move_blocking:
+            v_free, s_free = self.blocks(sd)
+            v, s = block_mean(v, v_free), block_mean(s, s_free)
         return self._iterate(pb, sd, v, u, s)
+
+    def blocks(self, sd: StaticData) -> tuple[np.ndarray, np.ndarray]:
+        """Move blocks of this decision (memoised): (channels, H-1) and (rooms, H-1), True where step
+        k = 1..H-1 may differ from step k-1."""
+        if self._blocks_of is not sd:
+            self._blocks = move_blocks(sd, self.opt.block_after_steps)
+            self._blocks_of = sd
+        return self._blocks
 
     # ------------------------------------------------------------------ LP numbers
     def numbers(self, pb: MpcProblem, sd: StaticData, it: Iterate, radius: float | None) -> LpNumbers:
@@ -348,6 +378,10 @@ class ScpSolver:
                                                               penalty_limits=pb.penalty_limits_kwh_per_k))
             self._comfort_of = sd
         limit_lo, limit_hi, comfort = self._comfort
+        if lay.move_blocking:
+            v_free, s_free = self.blocks(sd)
+            comfort = dict(comfort, vhold_lo=np.where(v_free, -np.inf, 0.0), vhold_hi=np.where(v_free, np.inf, 0.0),
+                           shold_lo=np.where(s_free, -np.inf, 0.0), shold_hi=np.where(s_free, np.inf, 0.0))
         return LpNumbers(
             phi=mp.phi, psi=mp.psi, g_u=mp.g_u, g_s=mp.g_s, g_v=g_v, rhs_dyn=rhs, b_n=mp.b_n, l_s=mp.l_s,
             t0_c=np.asarray(pb.t0_c, float), v_lo=v_lo, v_hi=v_hi, u_lo=u_lo, u_hi=u_hi, m_lo=m_lo, m_hi=m_hi,
@@ -518,7 +552,9 @@ class ScpSolver:
         highs_s = 0.0
         self._run_cpu = 0.0
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
-        last_basis: tuple[object, tuple] | None = None   # HiGHS basis of the last LP, and (Highs, LP, rows, columns, result)
+        # the last LP solved: (Highs, LP, rows, columns, result); its basis is read from that instance only when
+        # another kind starts from it (no LP has been solved since, so the instance still holds it)
+        last_basis: tuple | None = None
         carried = {k: self.layout.shift_basis(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
@@ -557,9 +593,12 @@ class ScpSolver:
                 start: object | tuple[np.ndarray, np.ndarray] | None = None
             else:
                 lp = self.lp_arrays(x)
-                col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
-                act = self.layout.activity(lp, col_pt)          # slacks 0: a row's distance from its bounds
-                keep = self._near_rows(lp, act)
+                if (o.lp_row_margin_k or 0.0) > 0.0:
+                    col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
+                    act = self.layout.activity(lp, col_pt)      # slacks 0: a row's distance from its bounds
+                    keep = self._near_rows(lp, act)
+                else:                                           # every row (rows by need off)
+                    keep = np.ones(self.layout.n_rows, dtype=bool)
                 start, start_from = None, None
                 if kind in bases:
                     assert loaded is not None                   # a kind solved in this solve is loaded
@@ -567,7 +606,7 @@ class ScpSolver:
                 elif kind in carried and kind in o.carry_bases:
                     start = carried.pop(kind)
                 elif last_basis is not None:
-                    start, start_from = last_basis
+                    start, start_from = last_basis[0].getBasis(), last_basis
                 elif o.warm_basis:
                     col, act_pt = primal_point(self.layout, at, x, lp, sd.delta_free_k)
                     start = (_status(col, lp.col_lower, lp.col_upper), _status(act_pt, lp.row_lower, lp.row_upper))
@@ -589,7 +628,7 @@ class ScpSolver:
             highs_s += res.seconds
             if res.ok:
                 bases[kind] = True
-                last_basis = (hs.getBasis(), (hs, lp, keep, cols, res))
+                last_basis = (hs, lp, keep, cols, res)
                 if kind in o.carry_bases:
                     last_lp[kind] = (res, lp)
             return res
@@ -606,7 +645,8 @@ class ScpSolver:
                 return cand, res
             return at, None
 
-        if o.polish_first:
+        skip_polish = (o.skip_feasible_polish and warm is not None and it.ev.max_violation <= 1e-9)
+        if o.polish_first and not skip_polish:
             stop = guard()
             if stop is None:
                 it, last_polish = polish(it, it.merit)
@@ -670,6 +710,9 @@ class ScpSolver:
                 elif ratio < 0.25:
                     radius *= 0.5
             else:
+                if o.stop_on_reject and predicted <= o.reject_stop_factor * tol():
+                    status = "ok"
+                    break
                 radius *= 0.25
             if radius < o.radius_min:
                 status = "ok"
@@ -705,10 +748,44 @@ class ScpSolver:
         col = res.col
         out = {"v": col[c["V"]], "u": col[c["u"]], "m": col[c["m"]]}
         out["s"] = col[c["S"]] if "S" in c else np.zeros((self.layout.n, self.layout.h))
+        if self.layout.move_blocking and self._blocks_of is not None:
+            # the LP holds a block to its feasibility tolerance; the plan holds it exactly
+            v_free, s_free = self._blocks
+            out["v"], out["s"] = block_mean(out["v"], v_free), block_mean(out["s"], s_free)
         return out
 
 
 # ---------------------------------------------------------------------- helpers (pure)
+def move_blocks(sd: StaticData, fine_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Move blocks (docs/mpc.md §3): (channels, H-1) for the flows and (rooms, H-1) for the heater duty,
+    True where step k = 1..H-1 may differ from step k-1. The first ``fine_steps`` steps are free; after
+    them a value is held within each clock hour (the supply-temperature blocks, ``sd.new_block``) and a
+    block also ends where the variable's bounds change (a zone's occupied minimum flow, the heater's
+    occupied-only bound), so no bound is tightened by the blocking."""
+    h = sd.new_block.size
+    early = np.arange(1, h) < fine_steps
+    base = early | sd.new_block[1:]
+    v_free = base[None, :] | (sd.flow_lo[:, 1:] != sd.flow_lo[:, :-1]) | (sd.flow_hi[:, 1:] != sd.flow_hi[:, :-1])
+    s_ub = np.asarray(sd.heater_ub, float)
+    s_free = base[None, :] | (s_ub[:, 1:] != s_ub[:, :-1])
+    return v_free, s_free
+
+
+def block_mean(a: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """``a`` (rows, H) with every block (``free``: (rows, H-1), True where step k starts a new block)
+    replaced by its mean: the nearest block-constant plan in least squares, inside the bounds when the
+    bounds are constant within the blocks."""
+    a = np.asarray(a, float)
+    if a.size == 0:
+        return a
+    rows, h = a.shape
+    block = np.concatenate([np.zeros((rows, 1), dtype=np.int64), np.cumsum(free, axis=1)], axis=1)
+    key = (block + (np.arange(rows) * h)[:, None]).ravel()
+    sums = np.bincount(key, weights=a.ravel(), minlength=rows * h)
+    counts = np.bincount(key, minlength=rows * h)
+    return (sums[key] / counts[key]).reshape(rows, h)
+
+
 def comfort_rows(lay: LpLayout, sd: StaticData, limit_lo: np.ndarray, limit_hi: np.ndarray, *,
                  penalty_comfort: float, penalty_limits: float) -> dict[str, object]:
     """Right-hand sides (Delta^0 moved in), slack bounds and slack costs of the comfort rows of ``lay``.
