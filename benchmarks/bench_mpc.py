@@ -1,9 +1,10 @@
 """Time per MPC decision: the LP solver (default) against the previous solver, the LP solver of an
-earlier commit (the first round of issue 8 by default) and do-mpc, on the same instances; room scaling.
+earlier commit (the second round of issue 8 by default) and do-mpc, on the same instances; room scaling.
 
 Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-previous]
                                        [--compare-commit REV | --no-compare] [--max-instances N]
                                        [--rooms 5 20 50] [--scaling-instances 10]
+                                       [--scp NAME=VALUE ...]
 
 * Instances: each DIR holds recorded decisions (problem + the warm start the controller used,
   the previous plan shifted, in meta["warm_plan"]); default: the 40 recorded instances of
@@ -19,10 +20,12 @@ Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-
   updates), same instance, same warm start.
 * do-mpc: ``mpc_harness.dompc.DoMpcReference`` (CasADi + IPOPT, the same problem; nominal comfort
   only). All plans are scored by the same evaluator (problem.evaluate on the true model).
-* Earlier commit (``--compare-commit``, default the first round of issue 8, de96623): its source
+* ``--scp NAME=VALUE``: the new solver with these ``ScpOptions`` fields (e.g. ``stop_on_reject=True``,
+  ``block_after_steps=12``), to measure one option against the defaults of the same tree.
+* Earlier commit (``--compare-commit``, default the second round of issue 8, 52b0fdb): its source
   tree is extracted with ``git archive`` into a temporary folder and the same instances are solved
   there by ``mpc_harness/solve_instances.py`` in a subprocess with that tree first on PYTHONPATH
-  (same machine, same run, its own process), column "r1".
+  (same machine, same run, its own process), column "r2".
 * Scaling: the first --scaling-instances instances tiled to 5, 20, 50 rooms (zones of 5
   equal-split rooms), each solved from its own tiled warm start.
 """
@@ -77,7 +80,7 @@ class SolverPool:
         return s
 
 
-FIRST_ROUND_COMMIT = "de96623"
+EARLIER_COMMIT = "52b0fdb"         # the second round of issue 8 (the first round: de96623)
 NEW_OPTIONS = ScpOptions()
 
 
@@ -116,7 +119,7 @@ def run_set(files: list[Path], previous: bool, dompc: bool, earlier: EarlierComm
     dm_pool = SolverPool(lambda pb: __import__("mpc_harness.dompc", fromlist=["DoMpcReference"]).DoMpcReference(pb))
     rows = []
     print(f"{'instance':40s} {'new CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J new':>9s}"
-          + (f" {'r1 CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J r1':>9s}" if earlier else "")
+          + (f" {'r2 CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J r2':>9s}" if earlier else "")
           + (f" {'old CPU':>8s} {'wall':>7s} {'LP':>3s} {'splx':>5s} {'J old':>9s}" if previous else "")
           + (f" {'do-mpc':>8s} {'J do-mpc':>9s}" if dompc else ""))
     for f in files:
@@ -158,12 +161,12 @@ def run_set(files: list[Path], previous: bool, dompc: bool, earlier: EarlierComm
           f" | LPs {np.mean([r['lps'] for r in rows]):5.2f}/decision, simplex it {np.mean([r['simplex'] for r in rows]):6.0f}/decision")
     e_rows = [r for r in rows if "r1_cpu" in r]
     if e_rows:
-        print(f"  first round ({earlier.rev}): CPU {stats([r['r1_cpu'] for r in e_rows])} | wall "
+        print(f"  earlier ({earlier.rev}):   CPU {stats([r['r1_cpu'] for r in e_rows])} | wall "
               f"{stats([r['r1_wall'] for r in e_rows])} | LPs {np.mean([r['r1_lps'] for r in e_rows]):5.2f}/decision, "
               f"simplex it {np.mean([r['r1_simplex'] for r in e_rows]):6.0f}/decision")
         ratio = np.median([r["r1_cpu"] for r in e_rows]) / np.median([r["cpu"] for r in e_rows])
         dj = np.array([(r["J"] - r["r1_J"]) / max(abs(r["r1_J"]), 1e-3) for r in e_rows])
-        print(f"  first round / new: median CPU {ratio:.2f}x; objective new vs first round: median {100 * np.median(dj):+.3f} %, "
+        print(f"  earlier / new: median CPU {ratio:.2f}x; objective new vs earlier: median {100 * np.median(dj):+.3f} %, "
               f"worst {100 * dj.max():+.2f} %, best {100 * dj.min():+.2f} %")
     if previous:
         print(f"  previous (legacy):   CPU {stats([r['old_cpu'] for r in rows])} | wall {stats([r['old_wall'] for r in rows])}"
@@ -216,7 +219,7 @@ def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int,
         if earlier is not None:
             e = list(earlier.solve(files, rooms=n).values())
             hits = sum(r["status"] in ("wallclock-guard", "time-budget") for r in e)
-            print(f"  {n:3d} rooms {'r1 ' + earlier.rev:9s}: CPU {stats([r['cpu'] for r in e])} | wall "
+            print(f"  {n:3d} rooms {earlier.rev:9s}: CPU {stats([r['cpu'] for r in e])} | wall "
                   f"{stats([r['wall'] for r in e])} | wall-clock guard hits {hits}/{len(e)}", flush=True)
 
 
@@ -227,20 +230,31 @@ def main() -> None:
     ap.add_argument("--instances", nargs="*", default=[str(INSTANCE_DIR)])
     ap.add_argument("--no-dompc", action="store_true")
     ap.add_argument("--no-previous", action="store_true")
-    ap.add_argument("--compare-commit", default=FIRST_ROUND_COMMIT,
-                    help=f"also solve every instance with this commit's solver (default {FIRST_ROUND_COMMIT}: the first round)")
+    ap.add_argument("--compare-commit", default=EARLIER_COMMIT,
+                    help=f"also solve every instance with this commit's solver (default {EARLIER_COMMIT}: the second round)")
     ap.add_argument("--no-compare", action="store_true", help="no earlier commit")
     ap.add_argument("--row-margin", type=float, default=None,
                     help="the new solver with rows by need at this margin [K] (ScpOptions.lp_row_margin_k)")
     ap.add_argument("--max-instances", type=int, default=0, help="0 = all")
     ap.add_argument("--rooms", type=int, nargs="*", default=[5, 20, 50])
     ap.add_argument("--scaling-instances", type=int, default=10)
+    ap.add_argument("--scp", nargs="*", default=[], metavar="NAME=VALUE",
+                    help="ScpOptions fields of the new solver (Python literals), e.g. stop_on_reject=True")
     args = ap.parse_args()
+    global NEW_OPTIONS
     earlier = None if args.no_compare else EarlierCommit(args.compare_commit)
     if args.row_margin is not None:
-        global NEW_OPTIONS
         NEW_OPTIONS = ScpOptions(lp_row_margin_k=args.row_margin)
         print(f"new solver: rows by need, margin {args.row_margin} K")
+    if args.scp:
+        import ast
+        import dataclasses
+        fields = {}
+        for item in args.scp:
+            name, _, value = item.partition("=")
+            fields[name] = ast.literal_eval(value)
+        NEW_OPTIONS = dataclasses.replace(NEW_OPTIONS, **fields)
+        print(f"new solver options: {fields}")
     print(f"machine load at start: {os.getloadavg()[0]:.1f} (2 cores; may be shared: CPU time is the primary figure)")
     files: list[Path] = []
     for d in args.instances:

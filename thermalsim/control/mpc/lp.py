@@ -413,13 +413,21 @@ class LpLayout:
     def assemble(self, x: LpNumbers) -> HighsLpArrays:
         """The LP of one subproblem (column-wise, in the fixed pattern)."""
         vals = self.entry_values(x)
-        parts = []
+        # every group's values written into its fixed slice of the pattern's entry list
+        assert self.csc_order is not None                  # built with the layout
+        flat = np.empty(self.csc_order.size)
+        start = 0
         for name, rows, _ in self.entry_groups:
             arr = vals[name]
-            parts.append(np.ones(rows.size) if arr is None else np.broadcast_to(arr, arr.shape).ravel())
-            if parts[-1].size != rows.size:      # pragma: no cover - a layout bug
-                raise RuntimeError(f"LP entry group {name}: {parts[-1].size} values for {rows.size} entries")
-        a_value = np.concatenate(parts)[self.csc_order]
+            stop = start + rows.size
+            if arr is None:
+                flat[start:stop] = 1.0
+            elif np.size(arr) == rows.size:
+                flat[start:stop] = np.ravel(arr)
+            else:                                # pragma: no cover - a layout bug
+                raise RuntimeError(f"LP entry group {name}: {np.size(arr)} values for {rows.size} entries")
+            start = stop
+        a_value = flat[self.csc_order]
         c, r = self.cols, self.rows
         n, h = self.n, self.h
         col_lo = np.full(self.n_cols, -INF)
