@@ -222,6 +222,7 @@ class MpcController:
                                            lp_row_margin_k=float(opts.get("lp_row_margin_k", 0.0)),
                                            skip_feasible_polish=bool(opts.get("scp_skip_feasible_polish", False)),
                                            stop_on_reject=bool(opts.get("scp_stop_on_reject", False)),
+                                           reject_stop_factor=float(opts.get("scp_reject_stop_factor", 3.0)),
                                            tol_rel=float(opts.get("scp_tol_rel", 1e-5)),
                                            block_after_steps=int(opts.get("scp_block_after_steps", 0)),
                                            assembly=str(opts.get("scp_assembly", "numpy")))

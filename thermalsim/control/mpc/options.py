@@ -29,8 +29,9 @@ MPC_OPTIONS: dict[str, str] = {
     "scp_polish_first": "exact fixed-flow LP at the start point first [true]",
     "scp_skip_feasible_polish": "solver 'lp': no start-point LP when the warm start already meets every constraint of "
                                 "the true model [false]",
-    "scp_stop_on_reject": "solver 'lp': stop at the first rejected step whose predicted decrease was below 10x the "
-                          "stopping tolerance [false]",
+    "scp_stop_on_reject": "solver 'lp': stop at the first rejected step whose predicted decrease was below "
+                          "scp_reject_stop_factor x the stopping tolerance [false]",
+    "scp_reject_stop_factor": "solver 'lp': see scp_stop_on_reject [3]",
     "scp_tol_rel": "solver 'lp': relative stopping tolerance on the predicted decrease (+ 1 Wh) [1e-5]",
     "scp_block_after_steps": "solver 'lp': move-blocking, flows and heater duty held per clock hour from this step of "
                              "the horizon on (block ends where their bounds change) [0: off]",
@@ -47,6 +48,7 @@ MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {
     "time_budget_s": (float, 0.0), "comfort_margin_k": (float, 0.0), "limit_margin_k": (float, 0.0),
     "penalty_comfort_kwh_per_k": (float, 0.0), "penalty_limits_kwh_per_k": (float, 0.0),
     "lp_row_margin_k": (float, 0.0), "scp_tol_rel": (float, 0.0), "scp_block_after_steps": (int, 0),
+    "scp_reject_stop_factor": (float, 0.0),
 }
 
 

@@ -74,7 +74,7 @@ class ScpOptions:
     # ``reject_stop_factor`` times the stopping tolerance (near the optimum the linear model's predicted
     # decrease is noise the true model does not confirm; shrinking the radius only confirms it)
     stop_on_reject: bool = False
-    reject_stop_factor: float = 10.0
+    reject_stop_factor: float = 3.0    # 10: one benchmark day (SA summer 2016-07-20) +0.35 % energy; 3: unchanged
     soc_below_ratio: float = 0.75      # second-order correction when the ratio is below this
     soc: bool = True
     # skip a trust-region LP whose predicted decrease the fixed-flow LP's reduced costs already bound below the
