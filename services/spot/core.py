@@ -19,7 +19,7 @@ import numpy as np
 
 from thermalsim.physics.comfort import FAN_MAX_USEFUL_M_S, P1, fan_speed_for_effect, linear_pmv
 from thermalsim.protocols import OccupancyActual, RoomStates, SpotCommand
-from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
+from thermalsim.runtime.core import TICK_S, Outbound, ServiceContext, ServiceCore, TickInputs
 from thermalsim.runtime.declare import EVERY_TICK, Input, Output, ServiceSpec, service_spec
 
 SPOT_MARGIN_K = 0.25
@@ -40,7 +40,14 @@ def heater_duty(t_oc_c: float, t_un_c: float, t_low_c: float, *, alpha_in_kw_k: 
     """Heater duty [0..1] for an occupied room (see module docstring)."""
     t_set = t_low_c + margin_k
     s_ss = (alpha_in_kw_k * (t_set - t_un_c) - q_oc_kw) / q_he_kw
-    return float(np.clip(s_ss + gain_per_k * (t_set - t_oc_c), 0.0, 1.0))
+    return clip_unit(float(s_ss + gain_per_k * (t_set - t_oc_c)))
+
+
+def clip_unit(x: float) -> float:
+    """``float(np.clip(x, 0.0, 1.0))`` for one float, bit for bit, without numpy's dispatch:
+    a bound replaces x only when x is strictly beyond it (so NaN and -0.0 pass unchanged)."""
+    x = 0.0 if x < 0.0 else x
+    return 1.0 if x > 1.0 else x
 
 
 class SpotCore(ServiceCore):
@@ -85,5 +92,6 @@ class SpotCore(ServiceCore):
             duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self.band.t_low_c, alpha_in_kw_k=p.alpha_in_kw_k,
                                q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw)
             mode = "heater" if duty > 0 else "off"
-        msg = SpotCommand(**self.header(tick), room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
+        msg = SpotCommand(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+                          room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
         return [(self.topic, msg)]
