@@ -230,7 +230,9 @@ def test_oversize_puts_are_dropped_at_the_router(router: Router) -> None:
         sent = send(occupancy, ATTACKS["huge-day-plan"], FACTS)    # 14 MB: above rx max_message_size
         occupancy.put("occupancy/day-plan", b"x" * 100_001)        # one byte above its topic's size filter
         occupancy.put("occupancy/day-plan", b"y" * 100_000)        # exactly at the limit: passes
-        assert everything.wait_for(lambda s: any(p == b"y" * 100_000 for _, p in s))
+        # 60 s: the router first drops the 14 MB put, which under a loaded 2-core machine took
+        # longer than the default 10 s; waiting longer for a message that must arrive weakens nothing.
+        assert everything.wait_for(lambda s: any(p == b"y" * 100_000 for _, p in s), timeout_s=60.0)
         marker(occupancy, "occupancy/actual", everything, b"occ-marker")
         sizes = [len(p) for k, p in everything.samples if k.endswith("day-plan")]
         assert sent == 1 and sizes == [100_000]
