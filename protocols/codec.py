@@ -165,9 +165,40 @@ Quick = typing.Callable[[Any], bool]
 _ONLY: dict[type, frozenset[type]] = {kind: frozenset((kind,)) for kind in (int, float, str, bool)}
 
 
-def _all_of_type(values: tuple[Any, ...], kind: type) -> bool:
+def _all_of_type(values: typing.Sequence[Any], kind: type) -> bool:
     """Every element is exactly of type ``kind`` (not a subclass: bool is not an int here)."""
     return _ONLY[kind].issuperset(map(type, values))
+
+
+def _floats_in_range(v: Any, seq: type[typing.Sequence[Any]], lo: float | None, hi: float | None) -> bool:
+    """``v`` is a ``seq`` (tuple: a value about to be encoded; list: a decoded msgpack array) of
+    floats the explicit checker accepts unchanged: every element exactly a float, finite, within
+    the bounds. One call, so the generated class tests use it too."""
+    if type(v) is not seq:
+        return False
+    if not v:
+        return True
+    # a finite sum means no element is NaN or infinite, so min and max are meaningful
+    return (_all_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
+            and (hi is None or max(v) <= hi))
+
+
+def _elements_quick(inner: Any, meta: dict[str, Any], seq: type[typing.Sequence[Any]]) -> Quick | None:
+    """The quick test of a ``seq`` (tuple to encode, list decoded) whose elements are ``inner``
+    (float, int or str with the field's bounds or choices); None: no quick test for it."""
+    lo, hi = meta.get("minimum"), meta.get("maximum")
+    if inner is float:
+        return lambda v: _floats_in_range(v, seq, lo, hi)
+    if inner is int:
+        bounded = _bounded(meta, int)
+        lo_n, hi_n = bounded["minimum"], bounded["maximum"]
+        return lambda v: type(v) is seq and (not v or (_all_of_type(v, int) and lo_n <= min(v) and max(v) <= hi_n))
+    if inner is str:
+        if "choices" in meta:
+            allowed = frozenset(meta["choices"])
+            return lambda v: type(v) is seq and _all_of_type(v, str) and allowed.issuperset(v)
+        return lambda v: type(v) is seq and _all_of_type(v, str)
+    return None
 
 
 def _quick(tp: Any, meta: dict[str, Any]) -> Quick:
@@ -179,26 +210,7 @@ def _quick(tp: Any, meta: dict[str, Any]) -> Quick:
         if typing.get_origin(inner) is tuple:
             row = _quick(inner, meta)
             return lambda v: type(v) is tuple and all(row(r) for r in v)
-        if inner is float:
-            def floats(v: Any) -> bool:
-                if type(v) is not tuple:
-                    return False
-                if not v:
-                    return True
-                # a finite sum means no element is NaN or infinite, so min and max are meaningful
-                return (_all_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
-                        and (hi is None or max(v) <= hi))
-            return floats
-        if inner is int:
-            bounded = _bounded(meta, int)
-            lo_n, hi_n = bounded["minimum"], bounded["maximum"]
-            return lambda v: type(v) is tuple and (not v or (_all_of_type(v, int) and lo_n <= min(v) and max(v) <= hi_n))
-        if inner is str:
-            if "choices" in meta:
-                allowed = frozenset(meta["choices"])
-                return lambda v: type(v) is tuple and _all_of_type(v, str) and allowed.issuperset(v)
-            return lambda v: type(v) is tuple and _all_of_type(v, str)
-        return lambda v: False
+        return _elements_quick(inner, meta, tuple) or (lambda v: False)
     if tp is float:
         if lo is not None and hi is not None:
             return lambda v: type(v) is float and lo <= v <= hi
@@ -217,17 +229,6 @@ def _quick(tp: Any, meta: dict[str, Any]) -> Quick:
     return lambda v: False
 
 
-def _float_items_ok(v: Any, lo: float | None, hi: float | None) -> bool:
-    """``_quick`` for a tuple of floats, as one call (the generated class test uses it)."""
-    if type(v) is not tuple:
-        return False
-    if not v:
-        return True
-    # a finite sum means no element is NaN or infinite, so min and max are meaningful
-    return (_all_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
-            and (hi is None or max(v) <= hi))
-
-
 def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...],
                  per_field: tuple[Quick, ...]) -> typing.Callable[[tuple[Any, ...]], bool]:
     """All of a class's ``_quick`` tests as one generated function of the field values: the
@@ -235,7 +236,7 @@ def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.F
     else through its per-field test. Built once per class, like the dataclass's own methods."""
     # a comparison with a finite bound is False for NaN, and ``x < inf`` False for inf: an
     # open side is bounded by an infinity, so every float test is one chained comparison
-    env: dict[str, Any] = {"_float_items_ok": _float_items_ok, "isfinite": math.isfinite, "INF": math.inf,
+    env: dict[str, Any] = {"_floats_in_range": _floats_in_range, "tuple": tuple, "isfinite": math.isfinite, "INF": math.inf,
                            "ONLY_INT": _ONLY[int], "ONLY_STR": _ONLY[str]}
     terms: list[str] = []
     for i, f in enumerate(fields):
@@ -263,7 +264,7 @@ def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.F
             terms.append(f"type({v}) is bool")
         elif inner is float:
             env[f"lo{i}"], env[f"hi{i}"] = lo, hi
-            terms.append(f"_float_items_ok({v}, lo{i}, hi{i})")
+            terms.append(f"_floats_in_range({v}, tuple, lo{i}, hi{i})")
         elif inner is int:
             assert lo is not None and hi is not None
             env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
@@ -280,40 +281,6 @@ def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.F
     return fn
 
 
-def _all_listed_of_type(values: list[Any], kind: type) -> bool:
-    """``_all_of_type`` for a decoded msgpack array (a list)."""
-    return _ONLY[kind].issuperset(map(type, values))
-
-
-def _float_list_ok(v: Any, lo: float | None, hi: float | None) -> bool:
-    """A decoded msgpack array of floats the explicit checker would accept unchanged: every
-    element exactly a float, finite, within the bounds (the decode-side ``_float_items_ok``)."""
-    if type(v) is not list:
-        return False
-    if not v:
-        return True
-    # a finite sum means no element is NaN or infinite, so min and max are meaningful
-    return (_all_listed_of_type(v, float) and math.isfinite(sum(v)) and (lo is None or min(v) >= lo)
-            and (hi is None or max(v) <= hi))
-
-
-def _list_quick(inner: Any, meta: dict[str, Any]) -> Quick | None:
-    """The decode-side quick test of one decoded array's elements (None: no quick test)."""
-    lo, hi = meta.get("minimum"), meta.get("maximum")
-    if inner is float:
-        return lambda v: _float_list_ok(v, lo, hi)
-    if inner is int:
-        bounded = _bounded(meta, int)
-        lo_n, hi_n = bounded["minimum"], bounded["maximum"]
-        return lambda v: type(v) is list and (not v or (_all_listed_of_type(v, int) and lo_n <= min(v) and max(v) <= hi_n))
-    if inner is str:
-        if "choices" in meta:
-            allowed = frozenset(meta["choices"])
-            return lambda v: type(v) is list and _all_listed_of_type(v, str) and allowed.issuperset(v)
-        return lambda v: type(v) is list and _all_listed_of_type(v, str)
-    return None
-
-
 def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...]
                   ) -> typing.Callable[[dict[Any, Any]], tuple[Any, ...] | None]:
     """Every field check of a decoded body as one generated function (the decode-side twin of
@@ -322,7 +289,7 @@ def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.
     None, and the caller runs the explicit checkers, which find and name what is wrong. So
     the quick test only ever accepts what the checkers accept, with the same values, and
     every error comes from the checkers. A missing field is None too (a KeyError)."""
-    env: dict[str, Any] = {"_float_list_ok": _float_list_ok, "isfinite": math.isfinite, "tuple": tuple}
+    env: dict[str, Any] = {"isfinite": math.isfinite, "tuple": tuple}
     loads: list[str] = []
     terms: list[str] = []
     outs: list[str] = []
@@ -356,7 +323,7 @@ def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.
         elif typing.get_origin(tp) is tuple:
             (inner, _e) = typing.get_args(tp)
             if typing.get_origin(inner) is tuple:
-                row = _list_quick(typing.get_args(inner)[0], meta)
+                row = _elements_quick(typing.get_args(inner)[0], meta, list)
                 if row is None:
                     terms.append("False")
                 else:
@@ -364,7 +331,7 @@ def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.
                     terms.append(f"type({v}) is list and all(map(row{i}, {v}))")
                     out = f"tuple(map(tuple, {v}))"
             else:
-                items = _list_quick(inner, meta)
+                items = _elements_quick(inner, meta, list)
                 if items is None:
                     terms.append("False")
                 else:
