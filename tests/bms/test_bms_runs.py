@@ -100,6 +100,10 @@ def test_schedule_run_matches_the_simulated_plant_to_float32_and_a_client_sees_t
 #: (the command delay of the demo: 90 s) did not run at the scenario's speed - a machine too
 #: loaded for 300 x - and its agreement is not judged
 MEAN_LAG_MAX_TICKS = 3.0
+#: ... or more than this share of its ticks read behind the building: a loaded CI run (2 cores,
+#: benchmarks beside it) read 117 of 360 ticks one tick late at a mean lag of only 0.3 ticks, and
+#: its MPC-SA energy moved 6 %; a quiet run reads 1 of 360 late and agrees to 0.00 %
+BEHIND_SHARE_MAX = 0.10
 
 
 def mean_lag_ticks(run) -> float:
@@ -116,7 +120,7 @@ def _skip_unless_in_step(run, kpis: dict) -> None:
     building: a free-running building does not wait (docs/bms.md section 4), so those figures
     measure the machine's load, not the adapter."""
     lag = mean_lag_ticks(run)
-    if lag > MEAN_LAG_MAX_TICKS:
+    if lag > MEAN_LAG_MAX_TICKS or kpis["bms_behind_ticks_n"] > BEHIND_SHARE_MAX * run.n_ticks:
         pytest.skip(f"the machine could not keep 300 x: the building was read {lag:.1f} ticks late on average "
                     f"({kpis['bms_behind_ticks_n']:.0f} of {run.n_ticks} ticks behind, "
                     f"{kpis['bms_late_writes_n']:.0f} late writes, {kpis['pace_late_ticks_n']:.0f} late ticks); "
