@@ -22,7 +22,7 @@ from thermalsim.protocols.codec import validate
 from thermalsim.runtime.core import RecorderCore
 from thermalsim.runtime.declare import RUN_AHEAD_TICKS
 from thermalsim.runtime.plan import Plan, build_plan
-from thermalsim.runtime.stepper import Stepper
+from thermalsim.runtime.stepper import Rejected, Stepper
 from thermalsim.scenario import TICK_S, Scenario
 
 log = logging.getLogger(__name__)
@@ -50,8 +50,11 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     run_id = sc.run_id
     n = sc.n_ticks
     graph = plan.graph
+    # one inbox for every stepper: a message is kept once, by tick and topic, and dropped when
+    # no stepper needs its tick any more (the same messages each stepper would keep itself)
+    inbox: dict[int, dict[str, Any]] = {}
     steppers = [Stepper(plan.make_core(name, sc, run_id, out_path if plan.spec(name).records_all else None),
-                        plan.spec(name), n, TICK_S) for name in plan.names]
+                        plan.spec(name), n, TICK_S, inbox=inbox) for name in plan.names]
     recorders = [st for st in steppers if st.records_all]
     if not recorders:
         for st in steppers:
@@ -59,14 +62,18 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
         raise ValueError(f"{plan.table_path}: the services table has no recorder (a row whose core declares "
                          f"records_all, like the logger); a run must be recorded")
     watchers = tuple(observers)
-    readers: dict[str, list[Stepper]] = {}
-    for topic in graph.outputs:
-        readers[topic] = [st for st in steppers
-                          if (st.records_all and graph.outputs[topic].recorded and st.name != graph.owners[topic])
-                          or (not st.records_all and topic in st.spec.subscriptions())]
-    recorded = {t for t, o in graph.outputs.items() if o.recorded}
-    # per topic: whether the recorder needs its bytes, and the receivers' offer methods
-    delivery = {topic: (topic in recorded, tuple(st.offer for st in sts)) for topic, sts in readers.items()}
+    # per topic: whether it is recorded (then encoded, which validates it, else validated), the
+    # recorders that keep its bytes, whether a stepper reads it as a declared input (then it goes
+    # to the inbox, once per tick: a second one is refused as a stepper's offer refuses it) and
+    # the steppers to wake when it arrives
+    delivery: dict[str, tuple[bool, tuple[Stepper, ...], bool, tuple[Stepper, ...]]] = {}
+    for topic, output in graph.outputs.items():
+        recs = tuple(st for st in recorders if output.recorded and st.name != graph.owners[topic])
+        reads = tuple(st for st in steppers if not st.records_all and topic in st.spec.subscriptions())
+        scheduled_for = tuple(st for st in recs if any(i.topic == topic for i in st.spec.inputs))
+        delivery[topic] = (output.recorded, recs, bool(reads or scheduled_for), reads + recs)
+    keep = max(st.spec.max_lag_ticks for st in steppers)
+    dropped = 0                                   # inbox ticks below this are gone
 
     pace = recorders[0]
     status, reason = "complete", ""
@@ -82,22 +89,42 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                     st.granted = grant
                     tick_before, released_before = st.next_tick, st.released
                     for topic, msg in st.advance(grant):
-                        # route: validate once (by encoding, where the recorder needs the bytes),
-                        # then hand the object to every reader, then to the observers
-                        needs_bytes, offers = delivery[topic]
-                        if needs_bytes:
-                            raw: bytes | None = encode(msg)
+                        # route: validate once (by encoding, where a recorder needs the bytes), keep
+                        # it once for every reader, hand its bytes to the recorders, then the observers
+                        recorded, recs, stored, wake = delivery[topic]
+                        tick = msg.tick
+                        if stored:
+                            bucket = inbox.get(tick)
+                            if bucket is None:
+                                bucket = inbox[tick] = {}
+                            elif topic in bucket:
+                                raise Rejected(f"duplicate message on '{topic}' for tick {tick} "
+                                               f"(the first one is kept)")
+                        if recorded:
+                            raw = encode(msg)
+                            for rec in recs:
+                                if tick >= rec.next_tick:
+                                    records = rec.records.get(tick)
+                                    if records is None:
+                                        records = rec.records[tick] = []
+                                    records.append((topic, type(msg), raw, msg.sim_time_s))
+                                else:                # an event after its tick was written: the stepper's rule
+                                    rec.offer(topic, msg, raw)
                         else:
                             validate(msg)
-                            raw = None
-                        for offer in offers:
-                            offer(topic, msg, raw)
+                        if stored:
+                            bucket[topic] = msg
+                        for reader in wake:
+                            reader.fresh = True
                         for watch in watchers:
                             watch(topic, msg)
                     if not progressed and (st.next_tick != tick_before or st.released != released_before):
                         progressed = True
                 if st.next_tick < low:
                     low = st.next_tick
+            while dropped < low - keep:
+                inbox.pop(dropped, None)
+                dropped += 1
             done_through = pace.next_tick
             if done_through > reported:
                 if on_tick:

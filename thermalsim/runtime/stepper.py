@@ -30,7 +30,11 @@ class Rejected(ValueError):
 class Stepper:
     """Advances one core (see the module docstring)."""
 
-    def __init__(self, core: ServiceCore, spec: ServiceSpec, n_ticks: int, tick_s: int = 30):
+    def __init__(self, core: ServiceCore, spec: ServiceSpec, n_ticks: int, tick_s: int = 30, *,
+                 inbox: dict[int, dict[str, Any]] | None = None):
+        """``inbox``: messages by tick and topic shared with other steppers of the same process
+        (the in-process driver fills it once per message and drops the ticks no one needs any
+        more); without it the stepper keeps its own, filled by ``offer``."""
         self.core = core
         self.spec = spec
         self.name = spec.name
@@ -39,8 +43,10 @@ class Stepper:
         self.next_tick = 0
         self.released = False
         self.records_all = spec.records_all
-        self._by_tick: dict[int, dict[str, Any]] = {}
-        self._records: dict[int, list[Record]] = {}
+        self._by_tick: dict[int, dict[str, Any]] = {} if inbox is None else inbox
+        self._owns_inbox = inbox is None
+        #: a recorder's records by tick, written when it steps the tick
+        self.records: dict[int, list[Record]] = {}
         self._keep = spec.max_lag_ticks
         # the readiness rule of every tick, precomputed from the declaration
         self._period = spec.period_ticks
@@ -99,9 +105,9 @@ class Stepper:
             if topic in bucket:
                 raise Rejected(f"duplicate message on '{topic}' for tick {tick} (the first one is kept)")
             bucket[topic] = msg
-        records = self._records.get(tick)
+        records = self.records.get(tick)
         if records is None:
-            records = self._records[tick] = []
+            records = self.records[tick] = []
         records.append((topic, type(msg), raw, msg.sim_time_s))
 
     def record_rejection(self, topic: str, reason: str) -> None:
@@ -109,7 +115,7 @@ class Stepper:
         k = min(self.next_tick, self.n_ticks - 1)
         rep = ErrorReport(run_id=self.core.run_id, tick=k, sim_time_s=k * self.tick_s, source=self.name,
                           topic=topic, reason=reason[:1000])
-        self._records.setdefault(k, []).append((f"svc/{self.name}/error", ErrorReport, encode(rep), rep.sim_time_s))
+        self.records.setdefault(k, []).append((f"svc/{self.name}/error", ErrorReport, encode(rep), rep.sim_time_s))
 
     # -- stepping -------------------------------------------------------------------------------
     def missing(self, tick: int | None = None) -> list[str]:
@@ -138,7 +144,7 @@ class Stepper:
         limit = until if until < self.n_ticks else self.n_ticks
         self.fresh = False
         core, by_tick, keep, records_all = self.core, self._by_tick, self._keep, self.records_all
-        schedule, period, allowed = self._schedule, self._period, self._allowed
+        schedule, period, allowed, owns = self._schedule, self._period, self._allowed, self._owns_inbox
         k = self.next_tick
         while k < limit:
             if not self.released:
@@ -154,12 +160,13 @@ class Stepper:
                 if bucket is None or topic not in bucket:
                     return out
             if self._steps:
-                stepped = core.step(k, TickInputs(k, by_tick, allowed, self._records.pop(k, []) if records_all
+                stepped = core.step(k, TickInputs(k, by_tick, allowed, self.records.pop(k, []) if records_all
                                                   else None))
                 if stepped:
                     self._check(stepped, k)
                     out += stepped
-            by_tick.pop(k - keep, None)
+            if owns:
+                by_tick.pop(k - keep, None)
             k = self.next_tick = k + 1
             self.released = False
         return out
@@ -167,9 +174,9 @@ class Stepper:
     def finish(self, status: str, reason: str = "") -> None:
         """End the core: a recorder first writes what it still holds (an aborted tick)."""
         if self.records_all and isinstance(self.core, RecorderCore):
-            for k in sorted(self._records):
-                self.core.write_records(self._records[k])
-            self._records.clear()
+            for k in sorted(self.records):
+                self.core.write_records(self.records[k])
+            self.records.clear()
         self.core.finish(status, reason)
 
     def _check(self, outs: list[Outbound], tick: int) -> None:
