@@ -229,21 +229,21 @@ def _quick(tp: Any, meta: dict[str, Any]) -> Quick:
     return lambda v: False
 
 
-def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...],
-                 per_field: tuple[Quick, ...]) -> typing.Callable[[tuple[Any, ...]], bool]:
-    """All of a class's ``_quick`` tests as one generated function of the field values: the
-    scalar tests inlined (no call per field), a tuple of floats in one helper call, anything
-    else through its per-field test. Built once per class, like the dataclass's own methods."""
+def _quick_terms(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...], per_field: tuple[Quick, ...],
+                 env: dict[str, Any]) -> list[str]:
+    """The quick test of each field as a Python expression on ``v0``, ``v1``, ... (the field
+    values in definition order), its constants put in ``env``: the scalar tests inlined, a
+    tuple of floats in one helper call, anything else through its per-field test."""
     # a comparison with a finite bound is False for NaN, and ``x < inf`` False for inf: an
     # open side is bounded by an infinity, so every float test is one chained comparison
-    env: dict[str, Any] = {"_floats_in_range": _floats_in_range, "tuple": tuple, "isfinite": math.isfinite, "INF": math.inf,
-                           "ONLY_INT": _ONLY[int], "ONLY_STR": _ONLY[str]}
+    env.update({"_floats_in_range": _floats_in_range, "tuple": tuple, "isfinite": math.isfinite, "INF": math.inf,
+                "ONLY_INT": _ONLY[int], "ONLY_STR": _ONLY[str]})
     terms: list[str] = []
     for i, f in enumerate(fields):
         tp = hints[f.name]
         meta = _bounded(dict(f.metadata), tp)
         lo, hi = meta.get("minimum"), meta.get("maximum")
-        v = f"v[{i}]"
+        v = f"v{i}"
         inner = typing.get_args(tp)[0] if typing.get_origin(tp) is tuple else None
         if tp is int:
             assert lo is not None and hi is not None     # every integer field has both bounds (_bounded)
@@ -275,10 +275,48 @@ def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.F
         else:
             env[f"q{i}"] = per_field[i]
             terms.append(f"q{i}({v})")
-    src = "def quick(v):\n    return (" + "\n            and ".join(terms or ["True"]) + ")\n"
+    return terms
+
+
+def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...],
+                 per_field: tuple[Quick, ...]) -> typing.Callable[[tuple[Any, ...]], bool]:
+    """All of a class's ``_quick`` tests as one generated function of the field values
+    (``_quick_terms``, no call per field). Built once per class, like the dataclass's own methods."""
+    env: dict[str, Any] = {}
+    terms = _quick_terms(hints, fields, per_field, env)
+    unpack = "".join(f"v{i}, " for i in range(len(fields)))
+    src = ("def quick(v):\n" + (f"    {unpack}= v\n" if fields else "")
+           + "    return (" + "\n            and ".join(terms or ["True"]) + ")\n")
     exec(compile(src, f"<quick test of {schema}>", "exec"), env)
     fn: typing.Callable[[tuple[Any, ...]], bool] = env["quick"]
     return fn
+
+
+def _fused_encoder(cls: type[Any], plan: "_Plan") -> typing.Callable[[Any], bytes | None]:
+    """``encode`` of one class without limits as one generated function: read the fields, run
+    the class's quick test (``_quick_terms``) and its cross-field ``check``, pack the fields as
+    the interleaved key/value list behind the precomputed map header (``_WireLayout``) - the
+    same bytes as the general path. None where the quick test doubts a value or msgpack
+    refuses one: ``encode`` then takes the general path, whose checkers name the field."""
+    wire = _WIRE.get(cls) or _wire_layout(cls, plan)
+    fields = dataclasses.fields(cls)
+    env: dict[str, Any] = {"_packer": _packer, "PREFIX": wire.prefix, "SKIP": wire.skip}
+    terms = _quick_terms(plan.hints, fields, plan.quick, env)
+    loads = "".join(f"    v{i} = msg.{f.name}\n" for i, f in enumerate(fields))
+    flat = ", ".join(f"{f.name!r}, v{i}" for i, f in enumerate(fields))
+    src = ("def encode_fused(msg):\n" + loads
+           + "    if not (" + "\n            and ".join(terms or ["True"]) + "):\n        return None\n"
+           + ("    msg.check()\n" if plan.has_check else "")
+           + "    try:\n"
+           + f"        return PREFIX + _packer().pack([{flat}])[SKIP:]\n"
+           + "    except (OverflowError, TypeError, ValueError):\n        return None\n")
+    exec(compile(src, f"<encoder of {cls.SCHEMA_NAME}>", "exec"), env)
+    fn: typing.Callable[[Any], bytes | None] = env["encode_fused"]
+    _FUSED[cls] = fn
+    return fn
+
+
+_FUSED: dict[type[Any], typing.Callable[[Any], bytes | None]] = {}   # a cache, filled on first encode
 
 
 def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...]
@@ -399,6 +437,11 @@ def encode(msg: Any, *, limits: WireLimits | None = None) -> bytes:
     message that never arrives. Tuples go on the wire as msgpack arrays, as lists do.
     """
     cls = type(msg)
+    if limits is None:                      # the common case: one generated function per class
+        fused = _FUSED.get(cls) or _fused_encoder(cls, _PLANS.get(cls) or _plan(cls))
+        fused_raw = fused(msg)
+        if fused_raw is not None:
+            return fused_raw
     plan = _PLANS.get(cls) or _plan(cls)
     values = plan.getter(msg)
     _validate_values(plan, msg, values)

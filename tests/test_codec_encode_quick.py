@@ -109,3 +109,30 @@ def test_encode_gives_bytes_or_a_protocol_error_for_any_field_value(schema: str)
                 encode(_with(base, f.name, v))
             except ProtocolError as exc:
                 assert exc.field.split(".")[0].split("[")[0] in (f.name, "<message>"), (f.name, str(exc))
+
+
+@pytest.mark.parametrize("schema", sorted(message_types()))
+def test_the_fused_encoder_gives_the_reference_bytes_or_hands_over(schema: str) -> None:
+    """The generated per-class encoder (``_fused_encoder``) is what ``encode`` runs first: for a
+    valid message it gives the reference bytes itself; for any value it doubts it returns None
+    (the general path then names the field) - never other bytes, never a different error."""
+    from thermalsim.protocols.codec import _fused_encoder
+
+    cls = message_types()[schema]
+    fused = _fused_encoder(cls, _plan(cls))
+    base = sample_message(cls, rng=random.Random(3))
+    assert fused(base) == reference_encode(base)
+    hints = typing.get_type_hints(cls)
+    n_handed_over = 0
+    for f in dataclasses.fields(cls):
+        meta = dict(f.metadata)
+        if hints[f.name] is int or typing.get_args(hints[f.name])[:1] == (int,):
+            meta.setdefault("minimum", 0)
+        for v in _variants(getattr(base, f.name), meta):
+            msg = _with(base, f.name, v)
+            got = outcome(fused, msg)
+            if got == ("ok", None):
+                n_handed_over += 1
+            else:
+                assert got == outcome(reference_encode, msg), (f.name, v)
+    assert n_handed_over > 10
