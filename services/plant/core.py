@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from thermalsim.physics.plant import (
-    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantInputs, PlantKernel, clip_command, measure,
+    IDLE_RECIRC_FRACTION, IDLE_ROOM_FLOW_M3_S, IDLE_SUPPLY_TEMP_C, PlantKernel, clip_command, return_air_temperature_c,
 )
 from thermalsim.physics.thermal import RoomState, euler_stability_limit_s
 from thermalsim.protocols import AhuCommand, AhuState, OccupancyActual, PlantState, RoomStates, SpotCommand, WeatherActual
@@ -91,7 +91,9 @@ class PlantCore(ServiceCore):
             raise ValueError(f"forward Euler at {TICK_S} s is not stable for this building (limit {limit:.0f} s)")
         self.kernel = PlantKernel(model=sc.plant_model, tau_s=TICK_S, room_params=self.params,
                                   ahu_params=self.ahu_params, n_rooms=len(self.rooms))
-        self.state = self._initial_state()
+        # the state at t_k as Python floats in room order: T_base [degC], Delta [K], T_un [degC]
+        # (``state`` gives it as a RoomState)
+        self._t_base, self._delta, self._t_un = self._initial_state()
         self.command: AhuCommand | None = None
         self.command_until = -1
         self.applied: tuple[float, float, np.ndarray, list[str]] = (0.0, 0.0, np.zeros(len(self.rooms)), [])
@@ -99,22 +101,32 @@ class PlantCore(ServiceCore):
         self.no_heater = [0.0] * len(self.rooms)
         # what a command puts on the wire, formed once per command (it holds for valid_ticks)
         self._applied_flows: tuple[np.ndarray | None, tuple[float, ...], str] = (None, (), "")
+        self._flow_list: list[float] = []
 
-    def _initial_state(self) -> RoomState:
-        return RoomState.uniform(len(self.rooms), self.sc.initial_temp_c)
+    def _initial_state(self) -> tuple[list[float], list[float], list[float]]:
+        """Every region at the scenario's initial temperature (``RoomState.uniform``) as lists."""
+        s = RoomState.uniform(len(self.rooms), self.sc.initial_temp_c)
+        return s.t_base_c.tolist(), s.delta_k.tolist(), s.t_un_c.tolist()
+
+    @property
+    def state(self) -> RoomState:
+        """The plant's state at the current tick's start."""
+        return RoomState(t_base_c=np.array(self._t_base), delta_k=np.array(self._delta), t_un_c=np.array(self._t_un))
 
     def release(self, tick: int) -> list[Outbound]:
         if self.sc.reset_daily and tick > 0 and tick % TICKS_PER_DAY == 0:
             # each simulated day starts at 00:00 with every region at the initial temperature
-            self.state = self._initial_state()
-        s = self.state
-        seen = measure(s)
+            self._t_base, self._delta, self._t_un = self._initial_state()
+        t_un = self._t_un
         hdr = self.header(tick)
+        # what ``measure`` reads, on the lists: T_oc = T_base + Delta (Eq. 6, numpy's addition
+        # element by element), the return air the mean of T_un
+        t_oc = tuple([b + d for b, d in zip(self._t_base, self._delta)])
         return [
-            ("plant/rooms", RoomStates(**hdr, room_ids=self.rooms, t_oc_c=tuple(seen.t_desk_c.tolist()),
-                                       t_un_c=tuple(seen.t_room_c.tolist()), t_return_c=seen.t_return_c)),
-            ("plant/state", PlantState(**hdr, room_ids=self.rooms, t_base_c=tuple(s.t_base_c.tolist()),
-                                       delta_k=tuple(s.delta_k.tolist()), model=self.sc.plant_model)),
+            ("plant/rooms", RoomStates(**hdr, room_ids=self.rooms, t_oc_c=t_oc, t_un_c=tuple(t_un),
+                                       t_return_c=return_air_temperature_c(t_un))),
+            ("plant/state", PlantState(**hdr, room_ids=self.rooms, t_base_c=tuple(self._t_base),
+                                       delta_k=tuple(self._delta), model=self.sc.plant_model)),
         ]
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
@@ -138,17 +150,16 @@ class PlantCore(ServiceCore):
         u, r, flows, clipped = self.applied
         if self._applied_flows[0] is not flows:
             self._applied_flows = (flows, tuple(flows.tolist()), "; ".join(clipped))
+            self._flow_list = flows.tolist()
         _, flow_values, clip_note = self._applied_flows
         heater = [inputs.get(t).heater_duty for t in self.spot_topics] if self.spot_topics else self.no_heater
         t_out = inputs.get("weather/actual").t_out_c
-        result = self.kernel.step(self.state, PlantInputs(
-            supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=list(flow_values), t_out_c=t_out,
-            occupied=list(occ_msg.occupied), heater_duty=heater))
-        self.state = result.state
-        p = result.power
+        self._t_base, self._delta, self._t_un, p, total_flow = self.kernel.step_values(
+            self._t_base, self._delta, self._t_un, supply_temp_c=u, recirc_fraction=r,
+            room_flow_m3_s=self._flow_list, t_out_c=t_out, occupied=occ_msg.occupied, heater_duty=heater)
         return [("plant/ahu", AhuState(
             **self.header(tick), supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flow_values,
-            total_flow_m3_s=result.total_flow_m3_s, t_out_c=float(t_out), t_mixed_c=p.t_mixed_c, t_coil_c=p.t_coil_c,
+            total_flow_m3_s=total_flow, t_out_c=float(t_out), t_mixed_c=p.t_mixed_c, t_coil_c=p.t_coil_c,
             heating_kw=p.heating_kw, cooling_kw=p.cooling_kw, fan_kw=p.fan_kw, spot_heater_kw=p.spot_heater_kw,
             power_kw=p.total_kw, clipped=clip_note,
         ))]

@@ -19,7 +19,7 @@ Units: temperatures [degC], flows [m^3/s], power [kW], tau [s].
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -76,6 +76,12 @@ def _mean(x: np.ndarray) -> float:
     """``np.mean`` of a 1-D float array - the same sum (``np.add.reduce``, see ``_sum``) and
     division by the count, bit for bit - without numpy's per-call dispatch."""
     return _sum(x.tolist()) / x.size
+
+
+def return_air_temperature_c(t_un_c: list[float]) -> float:
+    """The return-air temperature of ``measure`` from the room-air temperatures as Python
+    floats [degC]: their mean, ``np.mean`` bit for bit (``_mean``)."""
+    return _sum(t_un_c) / len(t_un_c)
 
 
 def measure(state: RoomState) -> Measurements:
@@ -148,40 +154,59 @@ class PlantKernel:
 
     def step(self, state: RoomState, inputs: PlantInputs) -> PlantTick:
         """One tick: next state (Eq. 1 or Eqs. 4-7) and AHU power (Eq. 8) [1]; see ``plant_tick``."""
+        n = self.n_rooms
+        t_base, delta, t_un, power, total_flow = self.step_values(
+            _floats(state.t_base_c, n, "t_base_c"), _floats(state.delta_k, n, "delta_k"),
+            _floats(state.t_un_c, n, "t_un_c"), supply_temp_c=inputs.supply_temp_c,
+            recirc_fraction=inputs.recirc_fraction, room_flow_m3_s=_floats(inputs.room_flow_m3_s, n, "room_flow_m3_s"),
+            t_out_c=inputs.t_out_c, occupied=_floats(inputs.occupied, n, "occupied"),
+            heater_duty=_floats(inputs.heater_duty, n, "heater_duty"))
+        new_state = RoomState(t_base_c=np.array(t_base), delta_k=np.array(delta), t_un_c=np.array(t_un))
+        return PlantTick(state=new_state, power=power, total_flow_m3_s=total_flow)
+
+    def step_values(self, t_base_c: list[float], delta_k: list[float], t_un_c: list[float], *, supply_temp_c: float,
+                    recirc_fraction: float, room_flow_m3_s: list[float], t_out_c: float,
+                    occupied: Sequence[float], heater_duty: list[float]
+                    ) -> tuple[list[float], list[float], list[float], AhuPower, float]:
+        """``step`` on Python floats in room order (what the plant service keeps between ticks):
+        the state at t_k (T_base [degC], Delta [K], T_un [degC]) and the tick's inputs (u [degC],
+        r [-], v [m^3/s], T_ex [degC], O [0/1], S_he [0..1]) give the state at t_{k+1}, the AHU
+        power (Eq. 8) and V [m^3/s]. ``step`` is this function between arrays, so both are the
+        same arithmetic. The lists are read, never changed; the state lists returned are new."""
         n, tau = self.n_rooms, self.tau_s
-        u, t_out = float(inputs.supply_temp_c), float(inputs.t_out_c)
-        flows = _floats(inputs.room_flow_m3_s, n, "room_flow_m3_s")
-        occupied = _floats(inputs.occupied, n, "occupied")
-        duty = _floats(inputs.heater_duty, n, "heater_duty")
-        t_un = _floats(state.t_un_c, n, "t_un_c")
+        u, t_out = float(supply_temp_c), float(t_out_c)
+        flows, duty = room_flow_m3_s, heater_duty
         rooms: tuple[tuple[float, ...], ...] = self._rooms          # type: ignore[attr-defined]
+        t_next: list[float]
+        d_next: list[float]
         if self.model == "two-region-conserving":
             t_next, d_next = [], []
             for (rs, a_ex, q_ap, a_in, q_oc, q_he, c, c_oc, _), t, d, v, o, h in zip(
-                    rooms, _floats(state.t_base_c, n, "t_base_c"), _floats(state.delta_k, n, "delta_k"), flows,
-                    occupied, duty):
+                    rooms, t_base_c, delta_k, flows, occupied, duty):
                 coupling_kw = a_in * d
                 room_kw = rs * v * (u - t) + a_ex * (t_out - t) + q_ap * o + coupling_kw
                 occ_kw = q_oc * o + q_he * h - coupling_kw
                 t_next.append(t + tau * (room_kw / c))
                 d_next.append(d + tau * (occ_kw / c_oc))
-            new_state = RoomState(t_base_c=np.array(t_next), delta_k=np.array(d_next), t_un_c=np.array(t_next))
+            t_un_next = t_next
         elif self.model == "single-region":
             t_next = [t + tau * (rs * v * (u - t) + a_ex * (t_out - t) + q_sum * o) / c
-                      for (rs, a_ex, _, _, _, _, c, _, q_sum), t, v, o in zip(
-                          rooms, _floats(state.t_base_c, n, "t_base_c"), flows, occupied)]
-            new_state = RoomState(t_base_c=np.array(t_next), delta_k=np.zeros(n), t_un_c=np.array(t_next))
+                      for (rs, a_ex, _, _, _, _, c, _, q_sum), t, v, o in zip(rooms, t_base_c, flows, occupied)]
+            d_next, t_un_next = [0.0] * n, t_next
         else:
-            new_state = two_region_step(state, supply_temp_c=u, room_flow_m3_s=np.array(flows), t_out_c=t_out,
-                                        occupied=np.array(occupied), heater_duty=np.array(duty), tau_s=tau,
-                                        params=self.room_params, form="literal")
+            literal = two_region_step(RoomState(t_base_c=np.array(t_base_c), delta_k=np.array(delta_k),
+                                                t_un_c=np.array(t_un_c)),
+                                      supply_temp_c=u, room_flow_m3_s=np.array(flows), t_out_c=t_out,
+                                      occupied=np.array(occupied), heater_duty=np.array(duty), tau_s=tau,
+                                      params=self.room_params, form="literal")
+            t_next, d_next, t_un_next = literal.t_base_c.tolist(), literal.delta_k.tolist(), literal.t_un_c.tolist()
         total_flow = _sum(flows)
-        t_return = _sum(t_un) / n
-        t_mx = mixed_air_temperature(t_return, t_out, float(inputs.recirc_fraction))
+        t_return = _sum(t_un_c) / n
+        t_mx = mixed_air_temperature(t_return, t_out, float(recirc_fraction))
         q_he_kw: tuple[float, ...] = self._q_he_kw                   # type: ignore[attr-defined]
         power = ahu_power_kw(total_flow_m3_s=total_flow, supply_temp_c=u, t_mixed_c=float(t_mx),
                              spot_heater_kw=_sum([q * h for q, h in zip(q_he_kw, duty)]), params=self.ahu_params)
-        return PlantTick(state=new_state, power=power, total_flow_m3_s=total_flow)
+        return t_next, d_next, t_un_next, power, total_flow
 
 
 def plant_tick(state: RoomState, inputs: PlantInputs, *, model: str, tau_s: float, room_params: PhysicalParams,
