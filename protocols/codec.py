@@ -319,6 +319,39 @@ def _fused_encoder(cls: type[Any], plan: "_Plan") -> typing.Callable[[Any], byte
 _FUSED: dict[type[Any], typing.Callable[[Any], bytes | None]] = {}   # a cache, filled on first encode
 
 
+def message_builder(cls: type[T]) -> typing.Callable[..., T]:
+    """A constructor of message class ``cls`` for hot paths: called with the fields (by keyword
+    or in definition order) it returns what ``cls(...)`` returns - an instance equal to it, with
+    the same ``__dict__`` in the same order. A frozen dataclass's generated ``__init__`` sets
+    each field through ``object.__setattr__`` (a call per field); this generated twin fills the
+    new instance's ``__dict__`` directly, as ``decode`` builds the messages it checked. Only for
+    a class whose ``__init__`` does nothing else (no ``__post_init__``, no slots, no defaults,
+    every field in it): for any other class it is the class itself. Nothing is checked here,
+    as the dataclass checks nothing: ``encode`` validates every message it sends."""
+    built = _BUILDERS.get(cls)
+    if built is not None:
+        return built
+    plan = _PLANS.get(cls) or _plan(cls)
+    fields = dataclasses.fields(cls)
+    plain = plan.direct_init and all(f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+                                     for f in fields)
+    fn: typing.Callable[..., T]
+    if not plain:
+        fn = cls
+    else:
+        names = [f.name for f in fields]
+        src = (f"def build_{cls.__name__}({', '.join(names)}):\n    msg = NEW(CLS)\n    d = msg.__dict__\n"
+               + "".join(f"    d[{name!r}] = {name}\n" for name in names) + "    return msg\n")
+        env: dict[str, Any] = {"NEW": object.__new__, "CLS": cls}
+        exec(compile(src, f"<builder of {cls.SCHEMA_NAME}>", "exec"), env)
+        fn = env[f"build_{cls.__name__}"]
+    _BUILDERS[cls] = fn
+    return fn
+
+
+_BUILDERS: dict[type[Any], typing.Callable[..., Any]] = {}   # a cache, one builder per class
+
+
 def _decode_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...]
                   ) -> typing.Callable[[dict[Any, Any]], tuple[Any, ...] | None]:
     """Every field check of a decoded body as one generated function (the decode-side twin of

@@ -136,3 +136,28 @@ def test_the_fused_encoder_gives_the_reference_bytes_or_hands_over(schema: str) 
             else:
                 assert got == outcome(reference_encode, msg), (f.name, v)
     assert n_handed_over > 10
+
+
+@pytest.mark.parametrize("schema", sorted(message_types()))
+def test_a_message_builder_builds_what_the_constructor_builds(schema: str) -> None:
+    """``message_builder(cls)`` (the cores' hot-path constructor) gives, for the same fields by
+    keyword or position, an instance equal to ``cls(...)``: same type, same ``__dict__`` in the
+    same order, same hash and repr, same bytes; and it stays frozen."""
+    import dataclasses as dc
+
+    from thermalsim.protocols.codec import message_builder
+
+    cls = message_types()[schema]
+    base = sample_message(cls, rng=random.Random(5))
+    values = {f.name: getattr(base, f.name) for f in dc.fields(cls)}
+    build = message_builder(cls)
+    assert build is not cls                      # every message class qualifies today
+    for got in (build(**values), build(*values.values())):
+        want = cls(**values)
+        assert type(got) is cls and got == want and hash(got) == hash(want) and repr(got) == repr(want)
+        assert list(got.__dict__.items()) == list(want.__dict__.items())
+        assert encode(got) == encode(want)
+        with pytest.raises(dc.FrozenInstanceError):
+            got.tick = 0                         # type: ignore[misc]
+    with pytest.raises(TypeError):
+        build(**{**values, "not_a_field": 1})

@@ -133,7 +133,9 @@ class ControllerCore(ServiceCore):
         self.fallback = ScheduleController(self.ctx_c, "paper")
         self.previous: Decision | None = None
         n = len(self.rooms)
-        self.recent = np.zeros(n, dtype=np.uint8)
+        #: measured occupancy since the last decision, per room (0/1 Python ints between decisions)
+        self._recent: list[int] = [0] * n
+        self._tracks_occupancy = bool(self.consumes & (_OCCUPANCY | _STATE))
         self.spot_topics = tuple(f"spot/{r}/command" for r in self.rooms) if scenario.spot_enabled else ()
         self.estimator: DeltaObserver | None = None
         if self.consumes & _STATE:
@@ -173,7 +175,7 @@ class ControllerCore(ServiceCore):
         return restrict_observation(Observation(
             tick=tick, sim_time_s=tick * TICK_S, local_time=self.ctx_c.local_time(tick * TICK_S),
             t_oc_c=t_oc, t_un_c=t_un, t_base_c=t_base, delta_k=delta, occupied_now=occ_now,
-            occupied_recent=self.recent.copy(),
+            occupied_recent=np.array(self._recent, dtype=np.uint8),
             t_out_now_c=float(inputs.get("weather/actual").t_out_c) if "t_out_now_c" in c else float("nan"),
             weather_forecast_c=np.array(inputs.get("weather/forecast").t_out_c) if "weather_forecast_c" in c
             else np.zeros(0),
@@ -192,11 +194,11 @@ class ControllerCore(ServiceCore):
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         self._advance_estimator(tick, inputs)
-        tracks_occupancy = bool(self.consumes & (_OCCUPANCY | _STATE))
-        occ_now = np.array(inputs.get("occupancy/actual").occupied, dtype=np.uint8) if tracks_occupancy else None
-        if not self.is_decision(tick):
-            if occ_now is not None:
-                self.recent = np.maximum(self.recent, occ_now)
+        occupied = inputs.get("occupancy/actual").occupied if self._tracks_occupancy else None
+        if tick % self.sc.decision_period_ticks:            # not a decision tick
+            if occupied is not None:
+                # np.maximum of the 0/1 values, on the message's ints
+                self._recent = [a if a >= b else b for a, b in zip(self._recent, occupied)]
             return []
         out: list[Outbound] = []
         obs = self.observation(tick, inputs)
@@ -222,8 +224,8 @@ class ControllerCore(ServiceCore):
         if getattr(self.controller, "publishes_diagnostics", False):   # a solver worth timing (the MPC)
             out.append(self._diagnostics(tick, time.perf_counter() - wall0, time.process_time() - cpu0))
         out.append(("control/ahu", self._command(tick, decision)))
-        if occ_now is not None:
-            self.recent = occ_now.copy()      # recent = measured occupancy since this decision
+        if occupied is not None:
+            self._recent = list(occupied)     # recent = measured occupancy since this decision
         return out
 
     # ----- publication: the command inside its schema bounds, and the decision's timings -----

@@ -15,6 +15,7 @@ import logging
 from typing import Any
 
 from thermalsim.protocols import OccupancyActual, OccupancyDayPlan, OccupancyForecast
+from thermalsim.protocols.codec import message_builder
 from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore
 from thermalsim.runtime.declare import EVERY_TICK, Every, Output, ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S, TICKS_PER_DAY
@@ -63,6 +64,13 @@ class OccupancyCore(ServiceCore):
             log.info("occupancy pick: %s", pick)
         self.horizon = scenario.horizon_steps
         self.period = scenario.decision_period_ticks
+        # what ``injector.actual_at(k)`` gives, in room order, for every tick of its data, as the
+        # tuple of Python ints OccupancyActual carries: formed once, not per tick
+        from thermalsim.occupancy.strings import as_bits
+
+        columns = [as_bits(self.assignment.actual[r], name=f"actual[{r!r}]").tolist() for r in self.rooms]
+        self._occupied_at: list[tuple[int, ...]] = list(zip(*columns))
+        self._actual_msg = message_builder(OccupancyActual)     # OccupancyActual(...), without a setattr per field
 
     def day_plan(self, day: int, hdr: dict[str, Any]) -> OccupancyDayPlan:
         picks = {p.room: p for p in self.assignment.picks if p.day == day}
@@ -77,10 +85,13 @@ class OccupancyCore(ServiceCore):
         )
 
     def release(self, tick: int) -> list[Outbound]:
-        hdr = self.header(tick)
-        actual = self.injector.actual_at(tick)
-        out: list[Outbound] = [("occupancy/actual", OccupancyActual(
-            **hdr, room_ids=self.rooms, occupied=tuple([int(actual[r]) for r in self.rooms])))]
+        if not 0 <= tick < len(self._occupied_at):
+            self.injector.actual_at(tick)          # raises the injector's error naming the data's ticks
+        out: list[Outbound] = [("occupancy/actual", self._actual_msg(
+            run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name, room_ids=self.rooms,
+            occupied=self._occupied_at[tick]))]
+        if tick % TICKS_PER_DAY == 0 or tick % self.period == 0:
+            hdr = self.header(tick)
         if tick % TICKS_PER_DAY == 0:
             out.append(("occupancy/day-plan", self.day_plan(tick // TICKS_PER_DAY, hdr)))
         if tick % self.period == 0:

@@ -21,6 +21,7 @@ from thermalsim.physics.plant import (
 )
 from thermalsim.physics.thermal import RoomState, euler_stability_limit_s
 from thermalsim.protocols import AhuCommand, AhuState, OccupancyActual, PlantState, RoomStates, SpotCommand, WeatherActual
+from thermalsim.protocols.codec import message_builder
 from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore, TickInputs
 from thermalsim.runtime.declare import EVERY_TICK, Every, Input, Output, ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S, TICKS_PER_DAY, Scenario
@@ -102,6 +103,10 @@ class PlantCore(ServiceCore):
         # what a command puts on the wire, formed once per command (it holds for valid_ticks)
         self._applied_flows: tuple[np.ndarray | None, tuple[float, ...], str] = (None, (), "")
         self._flow_list: list[float] = []
+        # the per-tick messages' constructors, without a setattr per field
+        self._rooms_msg = message_builder(RoomStates)
+        self._state_msg = message_builder(PlantState)
+        self._ahu_msg = message_builder(AhuState)
 
     def _initial_state(self) -> tuple[list[float], list[float], list[float]]:
         """Every region at the scenario's initial temperature (``RoomState.uniform``) as lists."""
@@ -118,15 +123,17 @@ class PlantCore(ServiceCore):
             # each simulated day starts at 00:00 with every region at the initial temperature
             self._t_base, self._delta, self._t_un = self._initial_state()
         t_un = self._t_un
-        hdr = self.header(tick)
+        run_id, source, t_s = self.run_id, self.name, tick * TICK_S
         # what ``measure`` reads, on the lists: T_oc = T_base + Delta (Eq. 6, numpy's addition
         # element by element), the return air the mean of T_un
         t_oc = tuple([b + d for b, d in zip(self._t_base, self._delta)])
         return [
-            ("plant/rooms", RoomStates(**hdr, room_ids=self.rooms, t_oc_c=t_oc, t_un_c=tuple(t_un),
-                                       t_return_c=return_air_temperature_c(t_un))),
-            ("plant/state", PlantState(**hdr, room_ids=self.rooms, t_base_c=tuple(self._t_base),
-                                       delta_k=tuple(self._delta), model=self.sc.plant_model)),
+            ("plant/rooms", self._rooms_msg(run_id=run_id, tick=tick, sim_time_s=t_s, source=source,
+                                            room_ids=self.rooms, t_oc_c=t_oc, t_un_c=tuple(t_un),
+                                            t_return_c=return_air_temperature_c(t_un))),
+            ("plant/state", self._state_msg(run_id=run_id, tick=tick, sim_time_s=t_s, source=source,
+                                            room_ids=self.rooms, t_base_c=tuple(self._t_base),
+                                            delta_k=tuple(self._delta), model=self.sc.plant_model)),
         ]
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
@@ -157,8 +164,9 @@ class PlantCore(ServiceCore):
         self._t_base, self._delta, self._t_un, p, total_flow = self.kernel.step_values(
             self._t_base, self._delta, self._t_un, supply_temp_c=u, recirc_fraction=r,
             room_flow_m3_s=self._flow_list, t_out_c=t_out, occupied=occ_msg.occupied, heater_duty=heater)
-        return [("plant/ahu", AhuState(
-            **self.header(tick), supply_temp_c=u, recirc_fraction=r, room_flow_m3_s=flow_values,
+        return [("plant/ahu", self._ahu_msg(
+            run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name, supply_temp_c=u,
+            recirc_fraction=r, room_flow_m3_s=flow_values,
             total_flow_m3_s=total_flow, t_out_c=float(t_out), t_mixed_c=p.t_mixed_c, t_coil_c=p.t_coil_c,
             heating_kw=p.heating_kw, cooling_kw=p.cooling_kw, fan_kw=p.fan_kw, spot_heater_kw=p.spot_heater_kw,
             power_kw=p.total_kw, clipped=clip_note,

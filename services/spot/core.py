@@ -19,6 +19,7 @@ import numpy as np
 
 from thermalsim.physics.comfort import FAN_MAX_USEFUL_M_S, P1, fan_speed_for_effect, linear_pmv
 from thermalsim.protocols import OccupancyActual, RoomStates, SpotCommand
+from thermalsim.protocols.codec import message_builder
 from thermalsim.runtime.core import TICK_S, Outbound, ServiceContext, ServiceCore, TickInputs
 from thermalsim.runtime.declare import EVERY_TICK, Input, Output, ServiceSpec, service_spec
 
@@ -77,6 +78,7 @@ class SpotCore(ServiceCore):
         self.params = scenario.building.room_params[self.index]
         self.band = scenario.comfort_band
         self.mode = scenario.spot_mode
+        self._command = message_builder(SpotCommand)     # SpotCommand(...), without a setattr per field
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         rooms = inputs.get("plant/rooms")
@@ -92,6 +94,6 @@ class SpotCore(ServiceCore):
             duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self.band.t_low_c, alpha_in_kw_k=p.alpha_in_kw_k,
                                q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw)
             mode = "heater" if duty > 0 else "off"
-        msg = SpotCommand(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+        msg = self._command(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
                           room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
         return [(self.topic, msg)]

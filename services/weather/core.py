@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from thermalsim.protocols import WeatherActual, WeatherForecast
+from thermalsim.protocols.codec import message_builder
 from thermalsim.runtime.core import Outbound, ServiceContext, ServiceCore
 from thermalsim.runtime.declare import EVERY_TICK, Every, Output, ServiceSpec, service_spec
 from thermalsim.scenario import TICK_S
@@ -44,6 +45,7 @@ class WeatherCore(ServiceCore):
         self.actual_values_c: list[float] = self.actual_c.tolist()      # float(actual_c[k]) for every k
         per = scenario.decision_period_ticks
         n_steps = -(-scenario.n_ticks // per) + scenario.horizon_steps
+        self._actual_msg = message_builder(WeatherActual)    # WeatherActual(...), without a setattr per field
         self.forecast_grid_c = forecast_means(self.weather, scenario.sim_start, n_steps, self.step_s, tick_s=TICK_S)
 
     def forecast(self, tick: int) -> np.ndarray:
@@ -63,9 +65,11 @@ class WeatherCore(ServiceCore):
         return values
 
     def release(self, tick: int) -> list[Outbound]:
-        hdr = self.header(tick)
-        out: list[Outbound] = [("weather/actual", WeatherActual(**hdr, t_out_c=self.actual_values_c[tick]))]
+        out: list[Outbound] = [("weather/actual", self._actual_msg(
+            run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+            t_out_c=self.actual_values_c[tick]))]
         if tick % self.sc.decision_period_ticks == 0:
+            hdr = self.header(tick)
             out.append(("weather/forecast", WeatherForecast(
                 **hdr, step_s=self.step_s, t_out_c=tuple(float(x) for x in self.forecast(tick)),
                 uncertainty=self.sc.forecast_uncertainty)))
