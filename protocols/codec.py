@@ -237,7 +237,7 @@ def _quick_terms(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ..
     # a comparison with a finite bound is False for NaN, and ``x < inf`` False for inf: an
     # open side is bounded by an infinity, so every float test is one chained comparison
     env.update({"_floats_in_range": _floats_in_range, "tuple": tuple, "isfinite": math.isfinite, "INF": math.inf,
-                "ONLY_INT": _ONLY[int], "ONLY_STR": _ONLY[str]})
+                "ONLY_INT": _ONLY[int], "ONLY_STR": _ONLY[str], "ONLY_FLOAT": _ONLY[float]})
     terms: list[str] = []
     for i, f in enumerate(fields):
         tp = hints[f.name]
@@ -263,8 +263,12 @@ def _quick_terms(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ..
         elif tp is bool:
             terms.append(f"type({v}) is bool")
         elif inner is float:
+            # ``_floats_in_range(v, tuple, lo, hi)`` inlined: a finite sum means no NaN or infinity
             env[f"lo{i}"], env[f"hi{i}"] = lo, hi
-            terms.append(f"_floats_in_range({v}, tuple, lo{i}, hi{i})")
+            bounds = "".join([f" and lo{i} <= min({v})" if lo is not None else "",
+                              f" and max({v}) <= hi{i}" if hi is not None else ""])
+            terms.append(f"(type({v}) is tuple and (not {v} or (ONLY_FLOAT.issuperset(map(type, {v})) "
+                         f"and isfinite(sum({v})){bounds})))")
         elif inner is int:
             assert lo is not None and hi is not None
             env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)

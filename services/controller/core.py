@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from dataclasses import replace
 from typing import Any
@@ -59,7 +60,11 @@ PROJECTION_REPORT_TOL = 1e-9
 
 def project_onto_schema(cls: type, values: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
     """Clip every number (and every number of a tuple) of ``values`` onto the minimum/maximum the
-    message type ``cls`` declares for that field; returns the values and the moves > 1e-9."""
+    message type ``cls`` declares for that field; returns the values and the moves > 1e-9.
+
+    On Python floats with ``clip_to``: ``np.clip`` bit for bit (a bound replaces a value only
+    when the value is strictly beyond it, so NaN and signed zeros pass unchanged), without a
+    dozen numpy calls per field at every decision."""
     out = dict(values)
     moved: list[str] = []
     for f in dataclasses.fields(cls):
@@ -70,12 +75,21 @@ def project_onto_schema(cls: type, values: dict[str, Any]) -> tuple[dict[str, An
         scalar = isinstance(v, float)
         if not scalar and not (isinstance(v, tuple) and all(isinstance(x, float) for x in v)):
             continue
-        arr = np.asarray([v] if scalar else v, dtype=float)
-        clipped = np.clip(arr, -np.inf if lo is None else lo, np.inf if hi is None else hi)
-        for i in np.flatnonzero(np.abs(clipped - arr) > PROJECTION_REPORT_TOL):
-            moved.append(f"{f.name}{'' if scalar else f'[{i}]'} {float(arr[i])!r}->{float(clipped[i])!r}")
-        out[f.name] = float(clipped[0]) if scalar else tuple(float(x) for x in clipped)
+        low = -math.inf if lo is None else float(lo)
+        high = math.inf if hi is None else float(hi)
+        given = [float(v)] if scalar else [float(x) for x in v]
+        clipped = [clip_to(x, low, high) for x in given]
+        for i, (x, c) in enumerate(zip(given, clipped)):
+            if abs(c - x) > PROJECTION_REPORT_TOL:
+                moved.append(f"{f.name}{'' if scalar else f'[{i}]'} {x!r}->{c!r}")
+        out[f.name] = clipped[0] if scalar else tuple(clipped)
     return out, moved
+
+
+def clip_to(x: float, low: float, high: float) -> float:
+    """``float(np.clip(x, low, high))`` for one float and bounds low <= high, bit for bit."""
+    x = low if x < low else x
+    return high if x > high else x
 
 
 def controller_context(sc: Scenario) -> ControllerContext:
