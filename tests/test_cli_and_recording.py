@@ -115,7 +115,7 @@ def test_batched_mcap_writes_give_the_same_bytes(tmp_path):
                                           fan_speed_m_s=0.0, heater_duty=0.5, mode="heater")), 30 * k)
 
     paths = []
-    for how in ("one", "many"):
+    for how in ("one", "many", "many-prefixed"):
         rec = McapRecorder(tmp_path / f"{how}.mcap", library="test", flush_every_ticks=7)
         rec._writer._Writer__chunk_size = 2000          # small chunks: the size limit is crossed too
         batch = list(messages())
@@ -125,10 +125,12 @@ def test_batched_mcap_writes_give_the_same_bytes(tmp_path):
             if how == "one":
                 for m in part:
                     rec.write(*m)
-            else:
+            elif how == "many":
                 rec.write_many(part)
+            else:                                       # the logger's call: suffixes under the run's prefix
+                rec.write_many([(t.removeprefix("thermalsim/r/"), *rest) for t, *rest in part], prefix="thermalsim/r/")
             rec.tick_done(k // 2)
         paths.append(rec.finish("complete"))
-    assert paths[0].read_bytes() == paths[1].read_bytes()
+    assert paths[0].read_bytes() == paths[1].read_bytes() == paths[2].read_bytes()
     msgs, _meta, finished = read_recording(paths[1])
     assert finished and len(msgs) == 650

@@ -56,6 +56,7 @@ class LoggerCore(RecorderCore):
         scenario = ctx.scenario
         self.sc = scenario
         self.root = f"thermalsim/{ctx.run_id}"
+        self.prefix = f"{self.root}/"            # a record's key expression: prefix + topic suffix
         self.recorder = McapRecorder(ctx.out_path, library=f"thermalsim {software_versions()['thermalsim']}")
         band = scenario.comfort_band
         self.recorder.add_metadata("run", {
@@ -70,18 +71,10 @@ class LoggerCore(RecorderCore):
         })
         self.written_through = -1
         self.result_path: Path | None = None
-        self._keys: dict[str, str] = {}          # topic suffix -> full key expression
 
     def write_records(self, records: list[Record]) -> None:
         """Write one tick's records, sorted by topic (a stable sort keeps each topic's order)."""
-        keys = self._keys
-        rows = []
-        for suffix, cls, raw, t_s in sorted(records, key=_by_topic):
-            key = keys.get(suffix)
-            if key is None:
-                key = keys[suffix] = f"{self.root}/{suffix}"
-            rows.append((key, cls, raw, t_s))
-        self.recorder.write_many(rows)
+        self.recorder.write_many(sorted(records, key=_by_topic), prefix=self.prefix)
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         self.write_records(inputs.records)

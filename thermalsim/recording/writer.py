@@ -55,7 +55,10 @@ class McapRecorder:
             raise output_error(self.partial_path, exc) from None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
+        #: per channel id, [channel id, next sequence number]; per topic prefix, the same lists by
+        #: the rest of the topic (``write_many``'s one lookup per record)
+        self._slots: dict[int, list[int]] = {}
+        self._by_prefix: dict[str, dict[str, list[int]]] = {}
         self.flush_every_ticks = flush_every_ticks
         self._last_flush_tick = 0
         self.n_messages = 0
@@ -81,6 +84,7 @@ class McapRecorder:
             self._schemas[sname] = sid
         cid = self._writer.register_channel(topic=topic, message_encoding="msgpack", schema_id=sid, metadata={})
         self._channels[topic] = cid
+        self._slots[cid] = [cid, 0]
         return cid
 
     def write(self, topic: str, msg_type: Any, payload: bytes, sim_time_s: float) -> None:
@@ -91,15 +95,18 @@ class McapRecorder:
 
     def _write(self, topic: str, msg_type: Any, payload: bytes, sim_time_s: float) -> None:
         cid = self._channel(topic, msg_type)
-        seq = self._seq.get(cid, 0)
-        self._seq[cid] = seq + 1
+        slot = self._slots[cid]
+        seq = slot[1]
+        slot[1] = seq + 1
         t_ns = int(round(sim_time_s * NS_PER_S))
         self._writer.add_message(channel_id=cid, log_time=t_ns, data=payload, publish_time=t_ns, sequence=seq)
         self.n_messages += 1
 
-    def write_many(self, records: Iterable[tuple[str, Any, bytes, float]]) -> None:
+    def write_many(self, records: Iterable[tuple[str, Any, bytes, float]], *, prefix: str = "") -> None:
         """Write several messages (e.g. one tick's) - the same bytes as ``write`` one by one.
 
+        Each record is (topic, message type, payload, sim_time_s); its channel's topic is
+        ``prefix + topic`` (the logger passes the run's key prefix and the topic suffixes).
         The mcap writer serialises each message through several Python calls; here the
         records go straight into the open chunk with one ``struct`` call each, updating the
         chunk's message index and the file statistics exactly as ``Writer.add_message``
@@ -107,11 +114,11 @@ class McapRecorder:
         ``write`` if this mcap version's writer is laid out differently.
         """
         try:
-            self._write_many(records)
+            self._write_many(records, prefix)
         except OSError as exc:
             raise output_error(self.partial_path, exc) from None
 
-    def _write_many(self, records: Iterable[tuple[str, Any, bytes, float]]) -> None:
+    def _write_many(self, records: Iterable[tuple[str, Any, bytes, float]], prefix: str) -> None:
         w = self._writer
         chunk = getattr(w, "_Writer__chunk_builder", None)
         stats = getattr(w, "_Writer__statistics", None)
@@ -121,13 +128,16 @@ class McapRecorder:
         if chunk is None or stats is None or finalize is None or buf is None or chunk_size is None \
                 or not hasattr(chunk, "message_indices"):
             for topic, msg_type, payload, sim_time_s in records:
-                self._write(topic, msg_type, payload, sim_time_s)
+                self._write(prefix + topic, msg_type, payload, sim_time_s)
             return
         pack = _MESSAGE_HEADER.pack
         counts = stats.channel_message_counts
-        channels, seqs = self._channels, self._seq
+        slots = self._by_prefix.get(prefix)
+        if slots is None:
+            slots = self._by_prefix[prefix] = {}
         indices = chunk.message_indices          # cleared by a chunk's reset(), never replaced
         out = chunk.record_writer._buffer        # replaced when a chunk ends: re-read after one may have
+        write = out.write
         pos = out.tell()
         last_s: float | None = None
         t_ns = 0
@@ -151,15 +161,16 @@ class McapRecorder:
             chunk.num_messages += n
 
         for topic, msg_type, payload, sim_time_s in records:
-            cid = channels.get(topic)
-            if cid is None:
+            slot = slots.get(topic)
+            if slot is None:
                 flush()
                 n = 0
-                cid = self._channel(topic, msg_type)
+                slot = slots[topic] = self._slots[self._channel(prefix + topic, msg_type)]
                 out = chunk.record_writer._buffer    # registering may have ended the chunk
+                write = out.write
                 pos = out.tell()
-            seq = seqs.get(cid, 0)
-            seqs[cid] = seq + 1
+            cid, seq = slot
+            slot[1] = seq + 1
             if sim_time_s != last_s:             # a tick's messages share their time stamp
                 last_s = sim_time_s
                 t_ns = int(round(sim_time_s * NS_PER_S))
@@ -176,14 +187,15 @@ class McapRecorder:
             if not index:
                 index = indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
             index.records.append((t_ns, pos))
-            out.write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
-            out.write(payload)
+            write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
+            write(payload)
             pos += 31 + len(payload)             # the record: 9-byte opcode and length, 22 + payload
             if pos > chunk_size:
                 flush()
                 n = 0
                 finalize()
                 out = chunk.record_writer._buffer
+                write = out.write
                 pos = out.tell()
         flush()
         self.n_messages += written
