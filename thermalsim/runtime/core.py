@@ -49,18 +49,21 @@ class TickInputs:
     """The inputs of one step: the declared messages of tick k (or k - lag), nothing else.
     A recorder also finds every message of the tick, with its bytes, in ``records``."""
 
-    __slots__ = ("tick", "_by_tick", "_allowed", "records")
+    __slots__ = ("tick", "_by_tick", "_allowed", "records", "_now", "_bucket")
 
     def __init__(self, tick: int, by_tick: Mapping[int, Mapping[str, Any]], allowed: frozenset[tuple[str, int]],
-                 records: list[tuple[str, type, bytes, int]] | None = None):
+                 records: list[tuple[str, type, bytes, int]] | None = None, now: frozenset[str] | None = None):
+        """``now``: the topics of ``allowed`` with lag 0 (derived when not given)."""
         self.tick = tick
         self._by_tick = by_tick
         self._allowed = allowed
         self.records = records if records is not None else []
+        self._now = now if now is not None else frozenset(t for t, lag in allowed if lag == 0)
+        self._bucket = by_tick.get(tick)
 
     def get(self, topic: str, lag: int = 0) -> Any:
-        if lag == 0 and (topic, 0) in self._allowed:     # the common case, without the error paths
-            bucket = self._by_tick.get(self.tick)
+        if lag == 0 and topic in self._now:     # the common case, without the error paths
+            bucket = self._bucket
             if bucket is not None:
                 msg = bucket.get(topic)
                 if msg is not None:

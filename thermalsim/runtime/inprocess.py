@@ -63,15 +63,14 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                          f"records_all, like the logger); a run must be recorded")
     watchers = tuple(observers)
     # per topic: whether it is recorded (then encoded, which validates it, else validated), the
-    # recorders that keep its bytes, whether a stepper reads it as a declared input (then it goes
-    # to the inbox, once per tick: a second one is refused as a stepper's offer refuses it) and
-    # the steppers to wake when it arrives
-    delivery: dict[str, tuple[bool, tuple[Stepper, ...], bool, tuple[Stepper, ...]]] = {}
+    # recorders that keep its bytes, and whether a stepper reads it as a declared input (then it
+    # goes to the inbox, once per tick: a second one is refused as a stepper's offer refuses it)
+    delivery: dict[str, tuple[bool, tuple[Stepper, ...], bool]] = {}
     for topic, output in graph.outputs.items():
         recs = tuple(st for st in recorders if output.recorded and st.name != graph.owners[topic])
         reads = tuple(st for st in steppers if not st.records_all and topic in st.spec.subscriptions())
         scheduled_for = tuple(st for st in recs if any(i.topic == topic for i in st.spec.inputs))
-        delivery[topic] = (output.recorded, recs, bool(reads or scheduled_for), reads + recs)
+        delivery[topic] = (output.recorded, recs, bool(reads or scheduled_for))
     keep = max(st.spec.max_lag_ticks for st in steppers)
     dropped = 0                                   # inbox ticks below this are gone
 
@@ -85,13 +84,14 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
             progressed = False
             low = n
             for st in steppers:
-                if st.fresh or st.granted != grant:     # else nothing new for it since it last stopped
-                    st.granted = grant
+                # every stepper, every round: the grant moves on each round a tick completes, so
+                # skipping those with nothing new would save a call only in the rare others
+                if not st.done:
                     tick_before, released_before = st.next_tick, st.released
                     for topic, msg in st.advance(grant):
                         # route: validate once (by encoding, where a recorder needs the bytes), keep
                         # it once for every reader, hand its bytes to the recorders, then the observers
-                        recorded, recs, stored, wake = delivery[topic]
+                        recorded, recs, stored = delivery[topic]
                         tick = msg.tick
                         if stored:
                             bucket = inbox.get(tick)
@@ -114,8 +114,6 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                             validate(msg)
                         if stored:
                             bucket[topic] = msg
-                        for reader in wake:
-                            reader.fresh = True
                         for watch in watchers:
                             watch(topic, msg)
                     if not progressed and (st.next_tick != tick_before or st.released != released_before):

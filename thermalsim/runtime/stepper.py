@@ -54,6 +54,7 @@ class Stepper:
         self._outputs = {o.topic for o in spec.outputs}
         self._inputs = {i.topic for i in spec.inputs}
         self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
+        self._now = frozenset(i.topic for i in spec.inputs if i.lag_ticks == 0)
         #: something arrived since ``advance`` last stopped for want of inputs
         self.fresh = True
         # a core that keeps ServiceCore's release (it publishes nothing then) is not called for it
@@ -144,7 +145,7 @@ class Stepper:
         limit = until if until < self.n_ticks else self.n_ticks
         self.fresh = False
         core, by_tick, keep, records_all = self.core, self._by_tick, self._keep, self.records_all
-        schedule, period, allowed, owns = self._schedule, self._period, self._allowed, self._owns_inbox
+        schedule, period, allowed, owns, now = self._schedule, self._period, self._allowed, self._owns_inbox, self._now
         k = self.next_tick
         while k < limit:
             if not self.released:
@@ -161,7 +162,7 @@ class Stepper:
                     return out
             if self._steps:
                 stepped = core.step(k, TickInputs(k, by_tick, allowed, self.records.pop(k, []) if records_all
-                                                  else None))
+                                                  else None, now))
                 if stepped:
                     self._check(stepped, k)
                     out += stepped
