@@ -134,3 +134,36 @@ def test_batched_mcap_writes_give_the_same_bytes(tmp_path):
     assert paths[0].read_bytes() == paths[1].read_bytes() == paths[2].read_bytes()
     msgs, _meta, finished = read_recording(paths[1])
     assert finished and len(msgs) == 650
+
+
+def test_the_one_compressor_writer_writes_the_library_writers_bytes():
+    """The recorder's mcap writer (one zstd compressor for every chunk) writes, for the same
+    records, the bytes of mcap's own Writer: many chunks (the size limit crossed), message
+    indexes, statistics, summary; and the file reads back."""
+    import io
+
+    import mcap
+    from mcap.reader import make_reader
+    from mcap.writer import CompressionType, Writer
+
+    from thermalsim.recording.writer import _FINALIZE_CHUNK_OF, _OneCompressorWriter, mcap_writer
+
+    def write(cls):
+        out = io.BytesIO()
+        w = cls(out, compression=CompressionType.ZSTD, chunk_size=3000)
+        w.start(profile="", library="test")
+        sid = w.register_schema(name="s", encoding="jsonschema", data=b"{}")
+        cids = [w.register_channel(topic=f"t/{i}", message_encoding="msgpack", schema_id=sid) for i in range(3)]
+        rng = random.Random(7)
+        for k in range(400):
+            payload = bytes(rng.randrange(0, 4) for _ in range(rng.randrange(10, 200)))
+            w.add_message(channel_id=cids[k % 3], log_time=30 * k, publish_time=30 * k, data=payload, sequence=k)
+        w.finish()
+        return out.getvalue()
+
+    ours, theirs = write(_OneCompressorWriter), write(Writer)
+    assert ours == theirs
+    assert len(list(make_reader(io.BytesIO(ours)).iter_messages())) == 400
+    assert len(make_reader(io.BytesIO(ours)).get_summary().chunk_indexes) > 5
+    # the recorder uses it where this mcap's chunk code is the one it repeats
+    assert isinstance(mcap_writer(io.BytesIO()), _OneCompressorWriter) == (mcap.__version__ in _FINALIZE_CHUNK_OF)

@@ -18,8 +18,12 @@ import struct
 from pathlib import Path
 from typing import Any, Iterable
 
-from mcap.records import MessageIndex
-from mcap.writer import CompressionType, Writer
+import zlib
+
+import mcap
+import zstandard
+from mcap.records import Chunk, ChunkIndex, MessageIndex
+from mcap.writer import CompressionType, IndexType, Writer
 
 from thermalsim.outputs import ensure_dir, output_error
 from thermalsim.protocols.codec import json_schema
@@ -42,6 +46,68 @@ class _PackedMessageIndex(MessageIndex):
         stream.write(struct.pack(f"<BQHI{2 * n}Q", _MESSAGE_INDEX_OPCODE, 6 + 16 * n, self.channel_id, 16 * n, *flat))
 
 
+#: mcap versions whose private ``Writer.__finalize_chunk`` ``_OneCompressorWriter`` repeats
+#: (tests/test_cli_and_recording.py holds its files equal to the library writer's, byte for byte)
+_FINALIZE_CHUNK_OF = frozenset({"1.6.0"})
+#: ``zstandard.compress``'s level, which the mcap writer uses: part of the recorded bytes
+_ZSTD_LEVEL = 3
+
+
+class _OneCompressorWriter(Writer):
+    """mcap's ``Writer`` with one zstd compressor for every chunk of the file.
+
+    The library compresses each chunk with ``zstandard.compress(data)``, which builds a new
+    ``ZstdCompressor(level=3)`` (and clears its tables) per call; one compressor reused gives
+    the same bytes (zstandard documents the two as equivalent) at about half the CPU per
+    chunk. This is ``Writer.__finalize_chunk`` of the mcap versions in ``_FINALIZE_CHUNK_OF``
+    with only that call changed; other versions use the library writer as it is."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self._zstd = zstandard.ZstdCompressor(level=_ZSTD_LEVEL)
+
+    def _Writer__finalize_chunk(self) -> None:
+        builder = self._Writer__chunk_builder               # type: ignore[attr-defined]
+        if not builder or builder.num_messages == 0:
+            return
+        if self._Writer__compression != CompressionType.ZSTD:   # type: ignore[attr-defined]
+            Writer._Writer__finalize_chunk(self)             # type: ignore[attr-defined]
+            return
+        self._Writer__statistics.chunk_count += 1            # type: ignore[attr-defined]
+        chunk_data = builder.end()
+        compressed_data: bytes = self._zstd.compress(chunk_data)
+        chunk = Chunk(compression="zstd", data=compressed_data, message_start_time=builder.message_start_time,
+                      message_end_time=builder.message_end_time,
+                      uncompressed_crc=zlib.crc32(chunk_data) if self._Writer__enable_crcs else 0,  # type: ignore
+                      uncompressed_size=len(chunk_data))
+        record_builder = self._Writer__record_builder        # type: ignore[attr-defined]
+        stream = self._Writer__stream                        # type: ignore[attr-defined]
+        self._Writer__flush()                                # type: ignore[attr-defined]
+        chunk_start_offset = stream.tell()
+        chunk.write(record_builder)
+        chunk_index = ChunkIndex(message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+                                 chunk_start_offset=chunk_start_offset, chunk_length=record_builder.count,
+                                 message_index_offsets={}, message_index_length=0, compression=chunk.compression,
+                                 compressed_size=len(compressed_data), uncompressed_size=chunk.uncompressed_size)
+        self._Writer__flush()                                # type: ignore[attr-defined]
+        message_index_start_offset = stream.tell()
+        if self._Writer__index_types & IndexType.MESSAGE:    # type: ignore[attr-defined]
+            for cid, index in builder.message_indices.items():
+                chunk_index.message_index_offsets[cid] = message_index_start_offset + record_builder.count
+                index.write(record_builder)
+        chunk_index.message_index_length = record_builder.count
+        self._Writer__flush()                                # type: ignore[attr-defined]
+        self._Writer__chunk_indices.append(chunk_index)      # type: ignore[attr-defined]
+        builder.reset()
+
+
+def mcap_writer(stream: Any, **kwargs: Any) -> Writer:
+    """The mcap writer ThermalSim records with: ``_OneCompressorWriter`` where this mcap
+    version's chunk code is the one it repeats, else the library's ``Writer``."""
+    cls = _OneCompressorWriter if getattr(mcap, "__version__", "") in _FINALIZE_CHUNK_OF else Writer
+    return cls(stream, **kwargs)
+
+
 class McapRecorder:
     def __init__(self, final_path: str | Path, *, library: str, flush_every_ticks: int = 20):
         self.final_path = Path(final_path)
@@ -49,7 +115,7 @@ class McapRecorder:
         self.partial_path = self.final_path.with_name(self.final_path.name + ".partial")
         try:
             self._fh = open(self.partial_path, "wb")
-            self._writer = Writer(self._fh, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
+            self._writer = mcap_writer(self._fh, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
             self._writer.start(profile="", library=library)
         except OSError as exc:
             raise output_error(self.partial_path, exc) from None
