@@ -79,6 +79,9 @@ class SpotCore(ServiceCore):
         self.band = scenario.comfort_band
         self.mode = scenario.spot_mode
         self._command = message_builder(SpotCommand)     # SpotCommand(...), without a setattr per field
+        p = self.params
+        self._t_low_c = self.band.t_low_c
+        self._heater_params = (p.alpha_in_kw_k, p.q_oc_kw, p.q_he_kw)     # [kW/K, kW, kW]
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         rooms = inputs.get("plant/rooms")
@@ -90,10 +93,10 @@ class SpotCore(ServiceCore):
             fan = fan_speed(rooms.t_oc_c[i], self.band.pmv_high)
             mode = "fan" if fan > 0 else "off"
         elif occupied and self.mode == "heater":
-            p = self.params
-            duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self.band.t_low_c, alpha_in_kw_k=p.alpha_in_kw_k,
-                               q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw)
+            a_in, q_oc, q_he = self._heater_params
+            duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self._t_low_c, alpha_in_kw_k=a_in, q_oc_kw=q_oc,
+                               q_he_kw=q_he)
             mode = "heater" if duty > 0 else "off"
         msg = self._command(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-                          room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
+                            room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
         return [(self.topic, msg)]

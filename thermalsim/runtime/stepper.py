@@ -146,6 +146,7 @@ class Stepper:
         self.fresh = False
         core, by_tick, keep, records_all = self.core, self._by_tick, self._keep, self.records_all
         schedule, period, allowed, owns, now = self._schedule, self._period, self._allowed, self._owns_inbox, self._now
+        outputs, name, steps = self._outputs, self.name, self._steps
         k = self.next_tick
         while k < limit:
             if not self.released:
@@ -160,11 +161,13 @@ class Stepper:
                 bucket = by_tick.get(k - lag)
                 if bucket is None or topic not in bucket:
                     return out
-            if self._steps:
+            if steps:
                 stepped = core.step(k, TickInputs(k, by_tick, allowed, self.records.pop(k, []) if records_all
                                                   else None, now))
                 if stepped:
-                    self._check(stepped, k)
+                    for topic, msg in stepped:           # _check, inlined (a step per tick)
+                        if topic not in outputs or msg.tick != k or msg.source != name:
+                            self._check(stepped, k)      # raises, naming what is wrong
                     out += stepped
             if owns:
                 by_tick.pop(k - keep, None)
