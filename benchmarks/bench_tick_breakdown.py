@@ -20,12 +20,15 @@ from pathlib import Path
 from typing import Any, Callable
 
 
-def _counted(fn: Callable[..., Any], key: str, acc: dict[str, float], stack: list[str]) -> Callable[..., Any]:
+def _counted(fn: Callable[..., Any], key: str, acc: dict[str, float], stack: list[str],
+             calls: dict[str, int] | None = None) -> Callable[..., Any]:
     """``fn`` with its exclusive CPU time added to ``acc[key]`` (time in nested counted calls
-    goes to their own keys)."""
+    goes to their own keys) and its calls counted in ``calls[key]``."""
     clock = time.process_time
+    counts: dict[str, int] = calls if calls is not None else defaultdict(int)
 
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        counts[key] += 1
         t0 = clock()
         stack.append(key)
         try:
@@ -37,6 +40,23 @@ def _counted(fn: Callable[..., Any], key: str, acc: dict[str, float], stack: lis
             if stack:
                 acc[stack[-1]] -= dt
     return wrapper
+
+
+def _wrapper_cost_s(n: int = 20000) -> float:
+    """CPU [s] one counted call adds, from calling a counted and a plain no-op ``n`` times."""
+    def noop() -> None:
+        return None
+    counted = _counted(noop, "noop", defaultdict(float), [])
+    best = []
+    for fn in (noop, counted):
+        runs = []
+        for _ in range(5):
+            c0 = time.process_time()
+            for _ in range(n):
+                fn()
+            runs.append(time.process_time() - c0)
+        best.append(min(runs))
+    return max(best[1] - best[0], 0.0) / n
 
 
 def main() -> None:
@@ -69,12 +89,13 @@ def main() -> None:
             run(Path(tmp) / f"plain-{i}.mcap")
             totals.append(time.process_time() - c0)
         acc: dict[str, float] = defaultdict(float)
+        calls: dict[str, int] = defaultdict(int)
         stack: list[str] = []
         saved: list[tuple[Any, str, Any]] = []
 
         def wrap(owner: Any, attr: str, key: str) -> None:
             saved.append((owner, attr, owner.__dict__[attr]))
-            setattr(owner, attr, _counted(owner.__dict__[attr], key, acc, stack))
+            setattr(owner, attr, _counted(owner.__dict__[attr], key, acc, stack, calls))
 
         for cls in sorted(classes, key=lambda c: c.__name__):
             for attr in ("release", "step"):
@@ -85,7 +106,8 @@ def main() -> None:
         wrap(McapRecorder, "write_many", "MCAP write (records)")
         wrap(McapRecorder, "tick_done", "MCAP chunk flush (zstd)")
         saved.append((inproc, "encode", inproc.encode))
-        inproc.encode = _counted(inproc.encode, "encode (validate + msgpack)", acc, stack)  # type: ignore[attr-defined]
+        inproc.encode = _counted(inproc.encode, "encode (validate + msgpack)", acc, stack,  # type: ignore[attr-defined]
+                                 calls)
         if args.kpis:
             from thermalsim.metrics.stream import StreamingKpis
             wrap(StreamingKpis, "__call__", "streaming KPIs")
@@ -98,13 +120,16 @@ def main() -> None:
             setattr(owner, attr, fn)
     n = sc.n_ticks * args.repeat
     total = sum(wrapped_total)
+    overhead_us = 1e6 * _wrapper_cost_s()
     print(f"{args.scenario}: {sc.n_ticks} ticks; CPU of a run (cores built, loop, finish): median "
           f"{statistics.median(totals):.3f} s unwrapped, {statistics.median(wrapped_total):.3f} s wrapped "
           f"(repeat {args.repeat})")
-    print(f"{'part':<34} {'us/tick':>8} {'share':>6}")
+    print(f"each counted call adds about {overhead_us:.2f} us of CPU (two clock reads and the bookkeeping; "
+          f"measured now): a part with many calls per tick reads high by about calls x that")
+    print(f"{'part':<34} {'us/tick':>8} {'share':>6} {'calls/tick':>10}")
     parts = sorted(acc.items(), key=lambda kv: -kv[1])
     for key, v in parts:
-        print(f"{key:<34} {1e6 * v / n:8.1f} {100 * v / total:5.1f}%")
+        print(f"{key:<34} {1e6 * v / n:8.1f} {100 * v / total:5.1f}% {calls[key] / n:10.2f}")
     rest = total - sum(acc.values())
     print(f"{'runtime (stepper, driver), rest':<34} {1e6 * rest / n:8.1f} {100 * rest / total:5.1f}%")
     loop = total - acc["build cores (start-up)"]
