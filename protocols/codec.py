@@ -336,7 +336,8 @@ def message_builder(cls: type[T]) -> typing.Callable[..., T]:
     if built is not None:
         return built
     plan = _PLANS.get(cls) or _plan(cls)
-    fields = dataclasses.fields(cls)
+    message_class: Any = cls                 # a message dataclass with SCHEMA_NAME
+    fields = dataclasses.fields(message_class)
     plain = plan.direct_init and all(f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
                                      for f in fields)
     fn: typing.Callable[..., T]
@@ -347,7 +348,7 @@ def message_builder(cls: type[T]) -> typing.Callable[..., T]:
         src = (f"def build_{cls.__name__}({', '.join(names)}):\n    msg = NEW(CLS)\n    d = msg.__dict__\n"
                + "".join(f"    d[{name!r}] = {name}\n" for name in names) + "    return msg\n")
         env: dict[str, Any] = {"NEW": object.__new__, "CLS": cls}
-        exec(compile(src, f"<builder of {cls.SCHEMA_NAME}>", "exec"), env)
+        exec(compile(src, f"<builder of {message_class.SCHEMA_NAME}>", "exec"), env)
         fn = env[f"build_{cls.__name__}"]
     _BUILDERS[cls] = fn
     return fn

@@ -93,6 +93,7 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                         # it once for every reader, hand its bytes to the recorders, then the observers
                         recorded, recs, stored = delivery[topic]
                         tick = msg.tick
+                        bucket: dict[str, Any] | None = None
                         if stored:
                             bucket = inbox.get(tick)
                             if bucket is None:
@@ -112,7 +113,7 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                                     rec.offer(topic, msg, raw)
                         else:
                             validate(msg)
-                        if stored:
+                        if bucket is not None:
                             bucket[topic] = msg
                         for watch in watchers:
                             watch(topic, msg)
