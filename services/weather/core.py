@@ -71,6 +71,6 @@ class WeatherCore(ServiceCore):
         if tick % self.sc.decision_period_ticks == 0:
             hdr = self.header(tick)
             out.append(("weather/forecast", WeatherForecast(
-                **hdr, step_s=self.step_s, t_out_c=tuple(self.forecast(tick).tolist()),   # Python floats: float(x) of each
+                **hdr, step_s=self.step_s, t_out_c=tuple(self.forecast(tick).tolist()),   # float(x) of each
                 uncertainty=self.sc.forecast_uncertainty)))
         return out
