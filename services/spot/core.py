@@ -19,6 +19,7 @@ import numpy as np
 
 from thermalsim.physics.comfort import FAN_MAX_USEFUL_M_S, P1, fan_speed_for_effect, linear_pmv
 from thermalsim.protocols import OccupancyActual, RoomStates, SpotCommand
+from thermalsim.protocols.codec import message_builder
 from thermalsim.runtime.core import TICK_S, Outbound, ServiceContext, ServiceCore, TickInputs
 from thermalsim.runtime.declare import EVERY_TICK, Input, Output, ServiceSpec, service_spec
 
@@ -77,6 +78,10 @@ class SpotCore(ServiceCore):
         self.params = scenario.building.room_params[self.index]
         self.band = scenario.comfort_band
         self.mode = scenario.spot_mode
+        self._command = message_builder(SpotCommand)     # SpotCommand(...), without a setattr per field
+        p = self.params
+        self._t_low_c = self.band.t_low_c
+        self._heater_params = (p.alpha_in_kw_k, p.q_oc_kw, p.q_he_kw)     # [kW/K, kW, kW]
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         rooms = inputs.get("plant/rooms")
@@ -88,10 +93,10 @@ class SpotCore(ServiceCore):
             fan = fan_speed(rooms.t_oc_c[i], self.band.pmv_high)
             mode = "fan" if fan > 0 else "off"
         elif occupied and self.mode == "heater":
-            p = self.params
-            duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self.band.t_low_c, alpha_in_kw_k=p.alpha_in_kw_k,
-                               q_oc_kw=p.q_oc_kw, q_he_kw=p.q_he_kw)
+            a_in, q_oc, q_he = self._heater_params
+            duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self._t_low_c, alpha_in_kw_k=a_in, q_oc_kw=q_oc,
+                               q_he_kw=q_he)
             mode = "heater" if duty > 0 else "off"
-        msg = SpotCommand(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-                          room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
+        msg = self._command(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
+                            room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
         return [(self.topic, msg)]

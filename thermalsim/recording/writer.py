@@ -18,8 +18,12 @@ import struct
 from pathlib import Path
 from typing import Any, Iterable
 
-from mcap.records import MessageIndex
-from mcap.writer import CompressionType, Writer
+import zlib
+
+import mcap
+import zstandard
+from mcap.records import Chunk, ChunkIndex, MessageIndex
+from mcap.writer import CompressionType, IndexType, Writer
 
 from thermalsim.outputs import ensure_dir, output_error
 from thermalsim.protocols.codec import json_schema
@@ -42,6 +46,68 @@ class _PackedMessageIndex(MessageIndex):
         stream.write(struct.pack(f"<BQHI{2 * n}Q", _MESSAGE_INDEX_OPCODE, 6 + 16 * n, self.channel_id, 16 * n, *flat))
 
 
+#: mcap versions whose private ``Writer.__finalize_chunk`` ``_OneCompressorWriter`` repeats
+#: (tests/test_cli_and_recording.py holds its files equal to the library writer's, byte for byte)
+_FINALIZE_CHUNK_OF = frozenset({"1.6.0"})
+#: ``zstandard.compress``'s level, which the mcap writer uses: part of the recorded bytes
+_ZSTD_LEVEL = 3
+
+
+class _OneCompressorWriter(Writer):
+    """mcap's ``Writer`` with one zstd compressor for every chunk of the file.
+
+    The library compresses each chunk with ``zstandard.compress(data)``, which builds a new
+    ``ZstdCompressor(level=3)`` (and clears its tables) per call; one compressor reused gives
+    the same bytes (zstandard documents the two as equivalent) at about half the CPU per
+    chunk. This is ``Writer.__finalize_chunk`` of the mcap versions in ``_FINALIZE_CHUNK_OF``
+    with only that call changed; other versions use the library writer as it is."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self._zstd = zstandard.ZstdCompressor(level=_ZSTD_LEVEL)
+
+    def _Writer__finalize_chunk(self) -> None:
+        builder = self._Writer__chunk_builder               # type: ignore[attr-defined]
+        if not builder or builder.num_messages == 0:
+            return
+        if self._Writer__compression != CompressionType.ZSTD:   # type: ignore[attr-defined]
+            Writer._Writer__finalize_chunk(self)             # type: ignore[attr-defined]
+            return
+        self._Writer__statistics.chunk_count += 1            # type: ignore[attr-defined]
+        chunk_data = builder.end()
+        compressed_data: bytes = self._zstd.compress(chunk_data)
+        chunk = Chunk(compression="zstd", data=compressed_data, message_start_time=builder.message_start_time,
+                      message_end_time=builder.message_end_time,
+                      uncompressed_crc=zlib.crc32(chunk_data) if self._Writer__enable_crcs else 0,  # type: ignore
+                      uncompressed_size=len(chunk_data))
+        record_builder = self._Writer__record_builder        # type: ignore[attr-defined]
+        stream = self._Writer__stream                        # type: ignore[attr-defined]
+        self._Writer__flush()                                # type: ignore[attr-defined]
+        chunk_start_offset = stream.tell()
+        chunk.write(record_builder)
+        chunk_index = ChunkIndex(message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
+                                 chunk_start_offset=chunk_start_offset, chunk_length=record_builder.count,
+                                 message_index_offsets={}, message_index_length=0, compression=chunk.compression,
+                                 compressed_size=len(compressed_data), uncompressed_size=chunk.uncompressed_size)
+        self._Writer__flush()                                # type: ignore[attr-defined]
+        message_index_start_offset = stream.tell()
+        if self._Writer__index_types & IndexType.MESSAGE:    # type: ignore[attr-defined]
+            for cid, index in builder.message_indices.items():
+                chunk_index.message_index_offsets[cid] = message_index_start_offset + record_builder.count
+                index.write(record_builder)
+        chunk_index.message_index_length = record_builder.count
+        self._Writer__flush()                                # type: ignore[attr-defined]
+        self._Writer__chunk_indices.append(chunk_index)      # type: ignore[attr-defined]
+        builder.reset()
+
+
+def mcap_writer(stream: Any, **kwargs: Any) -> Writer:
+    """The mcap writer ThermalSim records with: ``_OneCompressorWriter`` where this mcap
+    version's chunk code is the one it repeats, else the library's ``Writer``."""
+    cls = _OneCompressorWriter if getattr(mcap, "__version__", "") in _FINALIZE_CHUNK_OF else Writer
+    return cls(stream, **kwargs)
+
+
 class McapRecorder:
     def __init__(self, final_path: str | Path, *, library: str, flush_every_ticks: int = 20):
         self.final_path = Path(final_path)
@@ -49,13 +115,16 @@ class McapRecorder:
         self.partial_path = self.final_path.with_name(self.final_path.name + ".partial")
         try:
             self._fh = open(self.partial_path, "wb")
-            self._writer = Writer(self._fh, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
+            self._writer = mcap_writer(self._fh, compression=CompressionType.ZSTD, chunk_size=4 * 1024 * 1024)
             self._writer.start(profile="", library=library)
         except OSError as exc:
             raise output_error(self.partial_path, exc) from None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._seq: dict[int, int] = {}
+        #: per channel id, [channel id, next sequence number]; per topic prefix, the same lists by
+        #: the rest of the topic (``write_many``'s one lookup per record)
+        self._slots: dict[int, list[int]] = {}
+        self._by_prefix: dict[str, dict[str, list[int]]] = {}
         self.flush_every_ticks = flush_every_ticks
         self._last_flush_tick = 0
         self.n_messages = 0
@@ -81,6 +150,7 @@ class McapRecorder:
             self._schemas[sname] = sid
         cid = self._writer.register_channel(topic=topic, message_encoding="msgpack", schema_id=sid, metadata={})
         self._channels[topic] = cid
+        self._slots[cid] = [cid, 0]
         return cid
 
     def write(self, topic: str, msg_type: Any, payload: bytes, sim_time_s: float) -> None:
@@ -91,15 +161,18 @@ class McapRecorder:
 
     def _write(self, topic: str, msg_type: Any, payload: bytes, sim_time_s: float) -> None:
         cid = self._channel(topic, msg_type)
-        seq = self._seq.get(cid, 0)
-        self._seq[cid] = seq + 1
+        slot = self._slots[cid]
+        seq = slot[1]
+        slot[1] = seq + 1
         t_ns = int(round(sim_time_s * NS_PER_S))
         self._writer.add_message(channel_id=cid, log_time=t_ns, data=payload, publish_time=t_ns, sequence=seq)
         self.n_messages += 1
 
-    def write_many(self, records: Iterable[tuple[str, Any, bytes, float]]) -> None:
+    def write_many(self, records: Iterable[tuple[str, Any, bytes, float]], *, prefix: str = "") -> None:
         """Write several messages (e.g. one tick's) - the same bytes as ``write`` one by one.
 
+        Each record is (topic, message type, payload, sim_time_s); its channel's topic is
+        ``prefix + topic`` (the logger passes the run's key prefix and the topic suffixes).
         The mcap writer serialises each message through several Python calls; here the
         records go straight into the open chunk with one ``struct`` call each, updating the
         chunk's message index and the file statistics exactly as ``Writer.add_message``
@@ -107,11 +180,11 @@ class McapRecorder:
         ``write`` if this mcap version's writer is laid out differently.
         """
         try:
-            self._write_many(records)
+            self._write_many(records, prefix)
         except OSError as exc:
             raise output_error(self.partial_path, exc) from None
 
-    def _write_many(self, records: Iterable[tuple[str, Any, bytes, float]]) -> None:
+    def _write_many(self, records: Iterable[tuple[str, Any, bytes, float]], prefix: str) -> None:
         w = self._writer
         chunk = getattr(w, "_Writer__chunk_builder", None)
         stats = getattr(w, "_Writer__statistics", None)
@@ -121,13 +194,16 @@ class McapRecorder:
         if chunk is None or stats is None or finalize is None or buf is None or chunk_size is None \
                 or not hasattr(chunk, "message_indices"):
             for topic, msg_type, payload, sim_time_s in records:
-                self._write(topic, msg_type, payload, sim_time_s)
+                self._write(prefix + topic, msg_type, payload, sim_time_s)
             return
         pack = _MESSAGE_HEADER.pack
         counts = stats.channel_message_counts
-        channels, seqs = self._channels, self._seq
+        slots = self._by_prefix.get(prefix)
+        if slots is None:
+            slots = self._by_prefix[prefix] = {}
         indices = chunk.message_indices          # cleared by a chunk's reset(), never replaced
         out = chunk.record_writer._buffer        # replaced when a chunk ends: re-read after one may have
+        write = out.write
         pos = out.tell()
         last_s: float | None = None
         t_ns = 0
@@ -151,15 +227,16 @@ class McapRecorder:
             chunk.num_messages += n
 
         for topic, msg_type, payload, sim_time_s in records:
-            cid = channels.get(topic)
-            if cid is None:
+            slot = slots.get(topic)
+            if slot is None:
                 flush()
                 n = 0
-                cid = self._channel(topic, msg_type)
+                slot = slots[topic] = self._slots[self._channel(prefix + topic, msg_type)]
                 out = chunk.record_writer._buffer    # registering may have ended the chunk
+                write = out.write
                 pos = out.tell()
-            seq = seqs.get(cid, 0)
-            seqs[cid] = seq + 1
+            cid, seq = slot
+            slot[1] = seq + 1
             if sim_time_s != last_s:             # a tick's messages share their time stamp
                 last_s = sim_time_s
                 t_ns = int(round(sim_time_s * NS_PER_S))
@@ -176,14 +253,15 @@ class McapRecorder:
             if not index:
                 index = indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
             index.records.append((t_ns, pos))
-            out.write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
-            out.write(payload)
+            write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
+            write(payload)
             pos += 31 + len(payload)             # the record: 9-byte opcode and length, 22 + payload
             if pos > chunk_size:
                 flush()
                 n = 0
                 finalize()
                 out = chunk.record_writer._buffer
+                write = out.write
                 pos = out.tell()
         flush()
         self.n_messages += written
