@@ -80,6 +80,11 @@ def test_kill_9_of_a_sweep_leaves_no_process_and_rerun_redoes_only_the_missing(t
     assert {n: (runs / n / "kpis.json").stat().st_mtime_ns for n in kept} == kept
     assert len(res.table) == len(c.runs) and not res.failures
     assert not [p for p in runs.iterdir() if p.name.startswith(".")]
+    # the killed sweep never wrote costs.json; the runs it finished kept their cost in their folder
+    sim = res.table[res.table["shared_from"] == ""].set_index("key")
+    for name in done[1:]:
+        assert sim.loc[name, "cpu_total_s"] > 0 and sim.loc[name, "disk_bytes"] > 0, name
+    assert sim["cpu_total_s"].notna().all()
 
 
 def _free_port() -> int:

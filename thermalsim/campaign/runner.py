@@ -36,6 +36,9 @@ from thermalsim.outputs import OutputError, atomic_path, ensure_dir, write_bytes
 log = logging.getLogger(__name__)
 
 RUNS_DIR = "runs"
+#: a run folder's own copy of its cost (CPU, wall, counters), written with the folder, so a sweep
+#: that is killed (SIGKILL, SIGTERM, the machine going down) loses no cost of a finished run
+COST_FILE = "cost.json"
 FAILED_DIR = "failed"
 ID_COLUMNS = ["key", "date", "strategy", "controller", "spot", "error_pct", "pattern", "weather_uncertainty",
               "shared_from", "run_id"]
@@ -326,6 +329,7 @@ def _run_campaign(c: Campaign, out_dir: Path, *, workers: int | None, progress: 
     done: dict[str, dict[str, Any]] = {}
     todo: list[tuple[RunSpec, str]] = []
     redone: list[str] = []
+    costs: dict[str, dict[str, float]] = _read_costs(out_dir)
     for spec in sim_specs:
         text = c.scenario_text(spec)
         rid = expected_run_id(c, spec)
@@ -337,13 +341,16 @@ def _run_campaign(c: Campaign, out_dir: Path, *, workers: int | None, progress: 
             todo.append((spec, text))
         else:
             done[spec.key] = doc
+            if spec.key not in costs:
+                folder_cost = read_folder_cost(run_dir)
+                if folder_cost is not None:
+                    costs[spec.key] = folder_cost
     n_before = len(done)
     if n_before:
         log.info("resuming: %d of %d simulated runs already done; %d to run (%d redone)", n_before, len(sim_specs),
                  len(todo), len(redone))
     n_workers = max(1, min(workers or c.workers, max(len(todo), 1)))
     failures: dict[str, str] = {}
-    costs: dict[str, dict[str, float]] = _read_costs(out_dir)
     bar = tqdm(total=len(todo), desc=c.name, unit="run", disable=not progress, smoothing=0.1)
     heartbeat = _Heartbeat(c.name, len(todo))
     client = None
@@ -361,7 +368,9 @@ def _run_campaign(c: Campaign, out_dir: Path, *, workers: int | None, progress: 
                     log.warning("run %s: the controller raised %d time(s) (schedule used instead), %d error "
                                 "report(s); see its recording", out.key, out.cost.get("n_controller_faults", 0),
                                 out.cost.get("n_error_reports", 0))
-                nbytes = _write_run_folder(out_dir / RUNS_DIR / out.key, out.files)
+                cost_doc = json.dumps(out.cost, indent=1, sort_keys=True) + "\n"
+                nbytes = _write_run_folder(out_dir / RUNS_DIR / out.key,
+                                           {**out.files, COST_FILE: cost_doc.encode("utf-8")})
                 done[out.key] = json.loads(out.files["kpis.json"])
                 costs[out.key] = {**out.cost, "disk_bytes": float(nbytes)}
                 failures.pop(out.key, None)
@@ -422,6 +431,20 @@ def _read_costs(out_dir: Path) -> dict[str, dict[str, float]]:
         return doc if isinstance(doc, dict) else {}
     except (OSError, json.JSONDecodeError):
         return {}
+
+
+def read_folder_cost(run_dir: Path) -> dict[str, float] | None:
+    """The cost a complete run folder recorded about itself (``cost.json``; ``disk_bytes`` = the
+    folder's files now), or None for a folder written before run folders carried their cost."""
+    try:
+        doc = json.loads((run_dir / COST_FILE).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    if not isinstance(doc, dict):
+        return None
+    cost = {k: float(v) for k, v in doc.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    cost["disk_bytes"] = float(sum(p.stat().st_size for p in run_dir.iterdir() if p.is_file()))
+    return cost
 
 
 def _write_costs(out_dir: Path, costs: dict[str, dict[str, float]]) -> None:
