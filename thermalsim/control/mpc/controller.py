@@ -225,6 +225,8 @@ class MpcController:
                                            reject_stop_factor=float(opts.get("scp_reject_stop_factor", 3.0)),
                                            tol_rel=float(opts.get("scp_tol_rel", 1e-5)),
                                            block_after_steps=int(opts.get("scp_block_after_steps", 0)),
+                                           repair_basis=str(opts.get("lp_repair_start_basis", "heater")),
+                                           polish_simplex=str(opts.get("lp_polish_simplex", "auto")),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:
             from thermalsim.control.mpc.scp_legacy import ScpOptions as LegacyOptions

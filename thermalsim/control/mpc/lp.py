@@ -153,6 +153,8 @@ class LpLayout:
     col_shift: np.ndarray | None = None       # new column i takes the old value at col_shift[i]
     row_shift: np.ndarray | None = None
     entry_col: np.ndarray | None = None       # column of every matrix entry (column-wise order)
+    col_time: np.ndarray | None = None        # time index (step or grid point) of every column, for basis repair
+    row_time: np.ndarray | None = None
     droppable_rows: np.ndarray | None = None  # comfort and room-limit rows (bool, n_rows): rows by need
     slack_cols: np.ndarray | None = None      # slack columns of those rows (bool, n_cols)
     _restrict_memo: tuple | None = None       # the last restriction's pattern (rows by need repeat)
@@ -224,6 +226,8 @@ class LpLayout:
         self.n_rows = self._allocate(row_blocks, self.rows)
         self.col_shift = self._shift_map(self.cols, self.n_cols)
         self.row_shift = self._shift_map(self.rows, self.n_rows)
+        self.col_time = self._time_index(self.cols, self.n_cols)
+        self.row_time = self._time_index(self.rows, self.n_rows)
         self.entry_groups = self._pattern(room_channel)
         rows = np.concatenate([r for _, r, _ in self.entry_groups])
         cols = np.concatenate([c for _, _, c in self.entry_groups])
@@ -259,6 +263,64 @@ class LpLayout:
             n_t = idx.shape[axis]
             out[idx] = np.take(idx, np.minimum(np.arange(n_t) + 1, n_t - 1), axis=axis)
         return out
+
+    @staticmethod
+    def _time_index(blocks: dict[str, np.ndarray], size: int) -> np.ndarray:
+        """Time index (interval or grid point) of every column or row, on the axes of ``_shift_map``."""
+        out = np.zeros(size, dtype=np.int64)
+        for name, idx in blocks.items():
+            if idx.size == 0:
+                continue
+            axis = 0 if (idx.ndim == 1 or name == "fan") else 1
+            shape = [1] * idx.ndim
+            shape[axis] = idx.shape[axis]
+            out[idx] = np.broadcast_to(np.arange(idx.shape[axis]).reshape(shape), idx.shape)
+        return out
+
+    def repair_basis(self, lp: "HighsLpArrays", col_status: np.ndarray,
+                     row_status: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A start basis (HiGHS status codes of ``lp``'s columns and rows, e.g. a shifted one) made
+        structurally sound for ``lp``: exactly one basic variable per row and none of the simplest
+        singularities, so that HiGHS need not complete or repair it (docs/mpc.md §3, warm starts).
+
+        A shifted basis is the previous LP's basis moved one step in time. Three things about it are
+        wrong by construction: a column that is fixed now (the held supply temperature u_0, the
+        initial states) may carry a basic status; a row at the first grid point whose only structural
+        entries are now fixed columns is an empty row of the basis matrix if it is nonbasic; and the
+        step dropped at the start and the step repeated at the end need not have had the same number
+        of basic variables. HiGHS completes such a basis by its own choice of slacks, and on a winter
+        SA day that choice gave near-singular bases (dual values ~1e19, "solve error") on 5 of 144
+        first trust-region LPs. Repair, in this order: fixed columns nonbasic; a basic column whose
+        every entry lies in rows with basic slacks (it is in their span) nonbasic; a nonbasic row with
+        no basic column entry basic; then the count: missing basic variables are the slacks of the
+        latest nonbasic inequality rows, surplus ones the latest basic columns with a finite bound,
+        made nonbasic at their nearer bound (the end of the horizon, where the shift repeated a step,
+        is where the count is off)."""
+        assert self.col_time is not None and self.row_time is not None     # built with the layout
+        col = np.asarray(col_status, dtype=np.int64).copy()
+        row = np.asarray(row_status, dtype=np.int64).copy()
+        lo, hi = lp.col_lower, lp.col_upper
+        fixed = lo == hi
+        col[fixed & (col == 1)] = 0
+        entry_col = self._entry_col(lp)
+        nz = lp.a_value != 0.0                                   # HiGHS drops the zero entries
+        for _ in range(2):
+            basic_row = row == 1
+            in_nonbasic_row = np.bincount(entry_col[nz], weights=~basic_row[lp.a_index[nz]], minlength=self.n_cols)
+            spanned = (col == 1) & (in_nonbasic_row == 0)
+            col[spanned] = np.where(np.isfinite(lo[spanned]), 0, np.where(np.isfinite(hi[spanned]), 2, 3))
+            basic_in_row = np.bincount(lp.a_index[nz], weights=(col == 1)[entry_col[nz]], minlength=self.n_rows)
+            row[(row != 1) & (basic_in_row == 0)] = 1
+        deficit = self.n_rows - int(np.count_nonzero(col == 1) + np.count_nonzero(row == 1))
+        if deficit > 0:
+            cand = np.flatnonzero((row != 1) & (lp.row_lower < lp.row_upper))
+            pick = cand[np.argsort(-self.row_time[cand], kind="stable")[:deficit]]
+            row[pick] = 1
+        elif deficit < 0:
+            cand = np.flatnonzero((col == 1) & (np.isfinite(lo) | np.isfinite(hi)))
+            pick = cand[np.argsort(-self.col_time[cand], kind="stable")[:-deficit]]
+            col[pick] = _nearer_bound_status(lo[pick], hi[pick])
+        return col, row
 
     def shift_point(self, col_value: np.ndarray, row_value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """An LP point (column values, row activities) moved one step forward in time."""
@@ -548,6 +610,12 @@ class LpLayout:
                 pos.append(c_ - v0)
                 out.append(np.ones(r_.size) if arr is None else np.broadcast_to(arr, arr.shape).ravel())
         return np.concatenate(rows), np.concatenate(pos), np.concatenate(out)
+
+
+def _nearer_bound_status(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """HiGHS status of a variable made nonbasic without a value: at its lower bound if finite, else
+    at its upper bound."""
+    return np.where(np.isfinite(lower), 0, 2).astype(np.int64)
 
 
 def sig_tex(x: LpNumbers, r: float) -> np.ndarray:

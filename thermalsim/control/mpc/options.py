@@ -35,12 +35,18 @@ MPC_OPTIONS: dict[str, str] = {
     "scp_tol_rel": "solver 'lp': relative stopping tolerance on the predicted decrease (+ 1 Wh) [1e-5]",
     "scp_block_after_steps": "solver 'lp': move-blocking, flows and heater duty held per clock hour from this step of "
                              "the horizon on (block ends where their bounds change) [0: off]",
+    "lp_repair_start_basis": "solver 'lp': make the shifted start basis of a decision's first LPs structurally sound "
+                             "(one basic variable per row, fixed columns nonbasic, no empty rows) before HiGHS: "
+                             "'heater' (when the SPOT heater is in the LP), 'always' or 'off' ['heater']",
+    "lp_polish_simplex": "solver 'lp': simplex of the fixed-flow LP, 'auto' (primal with the SPOT heater in the LP and "
+                         "an unrepaired start basis, else dual), 'dual' or 'primal' ['auto']",
 }
 
 #: options whose value is one of a few names
 MPC_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "scp_solver": ("lp", "legacy"), "scp_assembly": ("numpy", "pyomo"), "scp_update": ("direct", "pyomo"),
     "spot_devices": ("season", "both"), "occupant_heat_comfort": ("robust", "nominal"),
+    "lp_polish_simplex": ("auto", "dual", "primal"), "lp_repair_start_basis": ("heater", "always", "off"),
 }
 #: numeric options: (type, smallest allowed value)
 MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {

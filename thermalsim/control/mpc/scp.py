@@ -88,9 +88,10 @@ class ScpOptions:
     # trust-region LP's carried basis cut NS simplex iterations 184 -> 34 per decision (with a basis read
     # off the values, and the initial state left basic, it had doubled SA's instead)
     carry_bases: tuple[str, ...] = ("polish", "tr")
-    # simplex variant of the fixed-flow LP: "auto" = primal when the SPOT heater is in the LP (SA in
-    # winter: the shifted basis there is closer to primal than to dual feasibility; 1,646 -> 835
-    # simplex iterations per decision on a closed-loop day), dual otherwise; "dual" | "primal"
+    # simplex variant of the fixed-flow LP: "auto" = primal when the SPOT heater is in the LP and its
+    # shifted start basis is not repaired (the unrepaired basis is often near-singular there and the dual
+    # simplex failed on it: 1,646 -> 835 simplex iterations per decision with the primal), dual otherwise
+    # (from a repaired basis the dual needs 175 against the primal's 243); "dual" | "primal"
     polish_simplex: str = "auto"
     # rows by need: comfort and room-limit rows farther than this from both bounds at the LP's
     # linearisation point are left out; the solution is checked against them and any it violates are
@@ -102,6 +103,12 @@ class ScpOptions:
     # move-blocking: from this step of the horizon on, the flows (and the SPOT heater duty) are held
     # within each clock hour, except where their bounds change (occupancy); 0 = off (docs/mpc.md §3)
     block_after_steps: int = 0
+    # make the shifted start basis of a decision's first LP of each kind structurally sound before HiGHS
+    # sees it (LpLayout.repair_basis: fixed columns nonbasic, no empty rows, one basic variable per row):
+    # "heater" = when the SPOT heater is in the LP (SA in winter: 357-499 -> 129-175 simplex iterations per
+    # decision on the benchmark days, the same energy to the printed digits; docs/mpc.md §3, §5.5),
+    # "always", "off"
+    repair_basis: str = "heater"
 
 
 @dataclass
@@ -231,7 +238,12 @@ class ScpSolver:
         self.highs_by_kind = {kind: self._new_highs() for kind in ("polish", "tr")}
         if self.opt.polish_simplex not in ("auto", "dual", "primal"):
             raise ValueError(f"ScpOptions.polish_simplex must be 'auto', 'dual' or 'primal', got {self.opt.polish_simplex!r}")
-        if self.opt.polish_simplex == "primal" or (self.opt.polish_simplex == "auto" and self.layout.heater):
+        if self.opt.repair_basis not in ("heater", "always", "off"):
+            raise ValueError(f"ScpOptions.repair_basis must be 'heater', 'always' or 'off', got {self.opt.repair_basis!r}")
+        #: the shifted start bases of a decision's first LPs are repaired (LpLayout.repair_basis)
+        self.repairs_basis = self.opt.repair_basis == "always" or (self.opt.repair_basis == "heater" and self.layout.heater)
+        if self.opt.polish_simplex == "primal" or (self.opt.polish_simplex == "auto" and self.layout.heater
+                                                   and not self.repairs_basis):
             self.highs_by_kind["polish"].setOptionValue("simplex_strategy", 4)       # primal simplex
         self.highs = self.highs_by_kind["tr"]
         # kind -> (iterate serial, its LP, the rows and columns HiGHS has of it, its result)
@@ -605,6 +617,8 @@ class ScpSolver:
                     start, start_from = hs.getBasis(), (hs, loaded[1], loaded[2], loaded[3], loaded[4])
                 elif kind in carried and kind in o.carry_bases:
                     start = carried.pop(kind)
+                    if self.repairs_basis:
+                        start = self.layout.repair_basis(lp, *start)
                 elif last_basis is not None:
                     start, start_from = last_basis[0].getBasis(), last_basis
                 elif o.warm_basis:

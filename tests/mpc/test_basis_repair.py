@@ -1,0 +1,145 @@
+"""The shifted start basis made structurally sound before HiGHS sees it (``LpLayout.repair_basis``,
+docs/mpc.md §3 "Warm starts"): hand cases for each rule, and a real decision followed by the next
+one, whose LP solved from the repaired shifted basis reaches the optimum of the LP solved from
+scratch, with one basic variable per row and no fixed column basic."""
+from __future__ import annotations
+
+import copy
+
+import highspy
+import numpy as np
+import pytest
+
+from mpc_harness import load_instance
+from thermalsim.control.mpc.controller import shift_plan
+from thermalsim.control.mpc.lp import LpLayout
+from thermalsim.control.mpc.problem import MpcProblem, static_data
+from thermalsim.control.mpc.scp import ScpOptions, ScpSolver
+
+
+def _lp_of(name: str, mode: str | None, radius: float | None = 0.125):
+    pb, warm = load_instance(name)
+    if mode:
+        pb.occupant_heat_comfort = mode
+    solver = ScpSolver(pb)
+    sd = static_data(pb)
+    it = solver._start(pb, sd, warm)
+    return pb, solver, solver.layout.assemble(solver.numbers(pb, sd, it, radius))
+
+
+def _n_basic(col: np.ndarray, row: np.ndarray) -> int:
+    return int(np.count_nonzero(col == 1) + np.count_nonzero(row == 1))
+
+
+def test_fixed_columns_become_nonbasic() -> None:
+    """A basic status on the held supply temperature u_0 (fixed: u_lo = u_hi) is removed; the hold
+    row it leaves without a basic column becomes basic, so the count stays one per row."""
+    pb, solver, lp = _lp_of("winter-ns-1200-midday", None)
+    lay = solver.layout
+    u0 = lay.cols["u"][0]
+    lp.col_lower[u0] = lp.col_upper[u0] = 21.0         # held, as at a decision that is not on the hour
+    col = np.zeros(lay.n_cols, dtype=np.int64)         # the slack basis with u_0 basic in place of hold row 0
+    row = np.ones(lay.n_rows, dtype=np.int64)
+    col[u0] = 1
+    row[lay.rows["hold"][0]] = 0
+    c, r = lay.repair_basis(lp, col, row)
+    assert c[u0] == 0 and r[lay.rows["hold"][0]] == 1
+    assert _n_basic(c, r) == lay.n_rows
+
+
+def test_missing_basic_variables_are_the_latest_inequality_rows() -> None:
+    """The last grid point's states basic in place of their dynamics rows (right count), then one
+    comfort row at that grid point nonbasic: one basic variable is missing, and the repair makes the
+    latest nonbasic inequality row basic, which is that row."""
+    pb, solver, lp = _lp_of("winter-ns-1200-midday", None)
+    lay = solver.layout
+    col = np.zeros(lay.n_cols, dtype=np.int64)
+    row = np.ones(lay.n_rows, dtype=np.int64)
+    col[lay.cols["T"][:, -1]] = 1
+    row[lay.rows["dynT"][:, -1]] = 0
+    row[lay.rows["cHi"][2, -1]] = 0
+    row[lay.rows["cHi"][2, 7]] = 0                     # an earlier nonbasic one (with a basic state in it), not chosen
+    col[lay.cols["T"][2, 7]] = 1
+    c, r = lay.repair_basis(lp, col, row)
+    assert _n_basic(c, r) == lay.n_rows
+    assert r[lay.rows["cHi"][2, -1]] == 1 and r[lay.rows["cHi"][2, 7]] == 0
+    assert np.all(r[lay.rows["dynT"][:, -1]] == 0)     # equality rows are never the ones made basic
+
+
+def test_an_empty_nonbasic_row_becomes_basic_and_a_spanned_basic_column_nonbasic() -> None:
+    """Grid point 0's comfort row has only the fixed initial state (and its slacks): nonbasic with
+    them nonbasic it is an empty row of the basis matrix. A basic slack whose only row has a basic
+    slack itself lies in that slack's span."""
+    pb, solver, lp = _lp_of("winter-ns-1200-midday", None)
+    lay = solver.layout
+    col = np.zeros(lay.n_cols, dtype=np.int64)
+    row = np.ones(lay.n_rows, dtype=np.int64)
+    r0 = lay.rows["cLo"][0, 0]
+    row[r0] = 0                                        # nonbasic, no basic column in it: empty
+    s = lay.cols["scl"][1, 5]                          # basic, its only row (cLo[1, 5]) has its slack basic
+    col[s] = 1
+    row[lay.rows["cHi"][1, 5]] = 0                     # keep the count right
+    c, r = lay.repair_basis(lp, col, row)
+    assert r[r0] == 1
+    assert c[s] == 0
+    assert _n_basic(c, r) == lay.n_rows
+
+
+def test_a_surplus_of_basic_variables_is_removed_at_the_horizon_end() -> None:
+    pb, solver, lp = _lp_of("summer-sa-1200-midday", None)
+    lay = solver.layout
+    col = np.zeros(lay.n_cols, dtype=np.int64)
+    row = np.ones(lay.n_rows, dtype=np.int64)
+    v_last = lay.cols["V"][0, -1]
+    row[lay.rows["dynT"][:, -1]] = 0                   # the last step's states basic, its rows not: right count
+    col[lay.cols["T"][:, -1]] = 1
+    col[v_last] = 1                                    # one basic variable too many
+    c, r = lay.repair_basis(lp, col, row)
+    assert _n_basic(c, r) == lay.n_rows
+    assert c[v_last] == 0                              # the latest basic column with a finite bound
+
+
+def _next_problem(pb: MpcProblem, res) -> MpcProblem:
+    """The decision 10 min later under perfect prediction: the plan's state after one step, the
+    forecasts moved one step (the last repeated), the supply temperature held if not on the hour."""
+    q = copy.deepcopy(pb)
+    ev = res.evaluation
+    q.t0_c = [float(x) for x in ev.t_c[:, 1]]
+    q.delta0_k = [float(x) for x in ev.delta_k[:, 1]]
+    q.t_out_c = list(pb.t_out_c[1:]) + [pb.t_out_c[-1]]
+    q.occupancy = [list(o[1:]) + [o[-1]] for o in pb.occupancy]
+    q.u_phase_steps = (pb.u_phase_steps + 1) % pb.u_period_steps
+    q.u_hold_c = float(res.plan.supply_temp_c[0]) if q.u_phase_steps != 0 else None
+    return q
+
+
+@pytest.mark.parametrize("name,mode", [("winter-sa-0900-morning", "robust"), ("winter-sa-1700-afternoon", "robust"),
+                                       ("winter-ns-1200-midday", None), ("summer-sa-1200-midday", None)])
+def test_the_next_decision_solves_from_the_repaired_shifted_basis_to_the_lp_optimum(name: str, mode: str | None) -> None:
+    pb, warm = load_instance(name)
+    if mode:
+        pb.occupant_heat_comfort = mode
+    solver = ScpSolver(pb, ScpOptions(repair_basis="always"))
+    res = solver.solve(pb, warm)
+    nxt = _next_problem(pb, res)
+    sd = static_data(nxt)
+    it = solver._start(nxt, sd, shift_plan(res.plan))
+    lay = solver.layout
+    for kind, radius in (("polish", None), ("tr", 0.125)):
+        if kind not in res.lp_points:
+            continue
+        lp = lay.assemble(solver.numbers(nxt, sd, it, radius))
+        col, row = lay.repair_basis(lp, *lay.shift_basis(*res.lp_points[kind]))
+        assert _n_basic(col, row) == lay.n_rows
+        assert not np.any((col == 1) & (lp.col_lower == lp.col_upper))
+        values = []
+        for start in ((col, row), None):
+            hs = solver._new_highs()
+            hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
+                         lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
+            if start is not None:
+                hs.setBasis(solver._basis(*start))
+            hs.run()
+            assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
+            values.append(hs.getInfo().objective_function_value)
+        assert values[0] == pytest.approx(values[1], rel=1e-9, abs=1e-9)
