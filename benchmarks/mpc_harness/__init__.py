@@ -3,6 +3,8 @@
 * ``reference``: the same NLP in CasADi + IPOPT (best of several starts), the quality reference;
 * ``dompc``: the same problem in do-mpc, the speed reference (optional dependency);
 * ``make_instances``: records MPC instances (problem + warm start) from real in-process runs;
+* ``replay_day``: solves a recorded day's decisions again in order, with carried bases, an option
+  beside the defaults (docs/mpc.md §5.5);
 * ``make_ipopt_reference``: writes tests/mpc/ipopt_reference.json.
 
 A run needs none of this: the installed package keeps only what a controller uses
