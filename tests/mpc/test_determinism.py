@@ -48,8 +48,9 @@ class CpuHogs:
 
 
 @pytest.mark.multiprocess
-def test_mpc_recording_is_identical_beside_a_cpu_hog_outside_diagnostics(make_scenario, tmp_path) -> None:
-    path = make_scenario("mpc-det", season="summer", hours=3.0, controller="mpc-sa", spot=True)
+@pytest.mark.parametrize("season", ["summer", "winter"])     # winter: the SPOT heater's repaired start bases
+def test_mpc_recording_is_identical_beside_a_cpu_hog_outside_diagnostics(make_scenario, tmp_path, season: str) -> None:
+    path = make_scenario("mpc-det", season=season, hours=3.0, controller="mpc-sa", spot=True)
     sc = load_scenario(path)
     quiet = run_inprocess(sc, tmp_path / "quiet" / "run.mcap", progress=False)
     with CpuHogs():
