@@ -109,3 +109,55 @@ def test_encode_gives_bytes_or_a_protocol_error_for_any_field_value(schema: str)
                 encode(_with(base, f.name, v))
             except ProtocolError as exc:
                 assert exc.field.split(".")[0].split("[")[0] in (f.name, "<message>"), (f.name, str(exc))
+
+
+@pytest.mark.parametrize("schema", sorted(message_types()))
+def test_the_fused_encoder_gives_the_reference_bytes_or_hands_over(schema: str) -> None:
+    """The generated per-class encoder (``_fused_encoder``) is what ``encode`` runs first: for a
+    valid message it gives the reference bytes itself; for any value it doubts it returns None
+    (the general path then names the field) - never other bytes, never a different error."""
+    from thermalsim.protocols.codec import _fused_encoder
+
+    cls = message_types()[schema]
+    fused = _fused_encoder(cls, _plan(cls))
+    base = sample_message(cls, rng=random.Random(3))
+    assert fused(base) == reference_encode(base)
+    hints = typing.get_type_hints(cls)
+    n_handed_over = 0
+    for f in dataclasses.fields(cls):
+        meta = dict(f.metadata)
+        if hints[f.name] is int or typing.get_args(hints[f.name])[:1] == (int,):
+            meta.setdefault("minimum", 0)
+        for v in _variants(getattr(base, f.name), meta):
+            msg = _with(base, f.name, v)
+            got = outcome(fused, msg)
+            if got == ("ok", None):
+                n_handed_over += 1
+            else:
+                assert got == outcome(reference_encode, msg), (f.name, v)
+    assert n_handed_over > 10
+
+
+@pytest.mark.parametrize("schema", sorted(message_types()))
+def test_a_message_builder_builds_what_the_constructor_builds(schema: str) -> None:
+    """``message_builder(cls)`` (the cores' hot-path constructor) gives, for the same fields by
+    keyword or position, an instance equal to ``cls(...)``: same type, same ``__dict__`` in the
+    same order, same hash and repr, same bytes; and it stays frozen."""
+    import dataclasses as dc
+
+    from thermalsim.protocols.codec import message_builder
+
+    cls = message_types()[schema]
+    base = sample_message(cls, rng=random.Random(5))
+    values = {f.name: getattr(base, f.name) for f in dc.fields(cls)}
+    build = message_builder(cls)
+    assert build is not cls                      # every message class qualifies today
+    for got in (build(**values), build(*values.values())):
+        want = cls(**values)
+        assert type(got) is cls and got == want and hash(got) == hash(want) and repr(got) == repr(want)
+        assert list(got.__dict__.items()) == list(want.__dict__.items())
+        assert encode(got) == encode(want)
+        with pytest.raises(dc.FrozenInstanceError):
+            got.tick = 0                         # type: ignore[misc]
+    with pytest.raises(TypeError):
+        build(**{**values, "not_a_field": 1})

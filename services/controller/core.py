@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from dataclasses import replace
 from typing import Any
@@ -59,7 +60,11 @@ PROJECTION_REPORT_TOL = 1e-9
 
 def project_onto_schema(cls: type, values: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
     """Clip every number (and every number of a tuple) of ``values`` onto the minimum/maximum the
-    message type ``cls`` declares for that field; returns the values and the moves > 1e-9."""
+    message type ``cls`` declares for that field; returns the values and the moves > 1e-9.
+
+    On Python floats with ``clip_to``: ``np.clip`` bit for bit (a bound replaces a value only
+    when the value is strictly beyond it, so NaN and signed zeros pass unchanged), without a
+    dozen numpy calls per field at every decision."""
     out = dict(values)
     moved: list[str] = []
     for f in dataclasses.fields(cls):
@@ -70,12 +75,21 @@ def project_onto_schema(cls: type, values: dict[str, Any]) -> tuple[dict[str, An
         scalar = isinstance(v, float)
         if not scalar and not (isinstance(v, tuple) and all(isinstance(x, float) for x in v)):
             continue
-        arr = np.asarray([v] if scalar else v, dtype=float)
-        clipped = np.clip(arr, -np.inf if lo is None else lo, np.inf if hi is None else hi)
-        for i in np.flatnonzero(np.abs(clipped - arr) > PROJECTION_REPORT_TOL):
-            moved.append(f"{f.name}{'' if scalar else f'[{i}]'} {float(arr[i])!r}->{float(clipped[i])!r}")
-        out[f.name] = float(clipped[0]) if scalar else tuple(float(x) for x in clipped)
+        low = -math.inf if lo is None else float(lo)
+        high = math.inf if hi is None else float(hi)
+        given = [float(v)] if scalar else [float(x) for x in v]
+        clipped = [clip_to(x, low, high) for x in given]
+        for i, (x, c) in enumerate(zip(given, clipped)):
+            if abs(c - x) > PROJECTION_REPORT_TOL:
+                moved.append(f"{f.name}{'' if scalar else f'[{i}]'} {x!r}->{c!r}")
+        out[f.name] = clipped[0] if scalar else tuple(clipped)
     return out, moved
+
+
+def clip_to(x: float, low: float, high: float) -> float:
+    """``float(np.clip(x, low, high))`` for one float and bounds low <= high, bit for bit."""
+    x = low if x < low else x
+    return high if x > high else x
 
 
 def controller_context(sc: Scenario) -> ControllerContext:
@@ -133,7 +147,9 @@ class ControllerCore(ServiceCore):
         self.fallback = ScheduleController(self.ctx_c, "paper")
         self.previous: Decision | None = None
         n = len(self.rooms)
-        self.recent = np.zeros(n, dtype=np.uint8)
+        #: measured occupancy since the last decision, per room (0/1 Python ints between decisions)
+        self._recent: list[int] = [0] * n
+        self._tracks_occupancy = bool(self.consumes & (_OCCUPANCY | _STATE))
         self.spot_topics = tuple(f"spot/{r}/command" for r in self.rooms) if scenario.spot_enabled else ()
         self.estimator: DeltaObserver | None = None
         if self.consumes & _STATE:
@@ -173,7 +189,7 @@ class ControllerCore(ServiceCore):
         return restrict_observation(Observation(
             tick=tick, sim_time_s=tick * TICK_S, local_time=self.ctx_c.local_time(tick * TICK_S),
             t_oc_c=t_oc, t_un_c=t_un, t_base_c=t_base, delta_k=delta, occupied_now=occ_now,
-            occupied_recent=self.recent.copy(),
+            occupied_recent=np.array(self._recent, dtype=np.uint8),
             t_out_now_c=float(inputs.get("weather/actual").t_out_c) if "t_out_now_c" in c else float("nan"),
             weather_forecast_c=np.array(inputs.get("weather/forecast").t_out_c) if "weather_forecast_c" in c
             else np.zeros(0),
@@ -192,11 +208,11 @@ class ControllerCore(ServiceCore):
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         self._advance_estimator(tick, inputs)
-        tracks_occupancy = bool(self.consumes & (_OCCUPANCY | _STATE))
-        occ_now = np.array(inputs.get("occupancy/actual").occupied, dtype=np.uint8) if tracks_occupancy else None
-        if not self.is_decision(tick):
-            if occ_now is not None:
-                self.recent = np.maximum(self.recent, occ_now)
+        occupied = inputs.get("occupancy/actual").occupied if self._tracks_occupancy else None
+        if tick % self.sc.decision_period_ticks:            # not a decision tick
+            if occupied is not None:
+                # np.maximum of the 0/1 values, on the message's ints
+                self._recent = [a if a >= b else b for a, b in zip(self._recent, occupied)]
             return []
         out: list[Outbound] = []
         obs = self.observation(tick, inputs)
@@ -222,8 +238,8 @@ class ControllerCore(ServiceCore):
         if getattr(self.controller, "publishes_diagnostics", False):   # a solver worth timing (the MPC)
             out.append(self._diagnostics(tick, time.perf_counter() - wall0, time.process_time() - cpu0))
         out.append(("control/ahu", self._command(tick, decision)))
-        if occ_now is not None:
-            self.recent = occ_now.copy()      # recent = measured occupancy since this decision
+        if occupied is not None:
+            self._recent = list(occupied)     # recent = measured occupancy since this decision
         return out
 
     # ----- publication: the command inside its schema bounds, and the decision's timings -----
