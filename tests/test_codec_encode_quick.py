@@ -15,7 +15,7 @@ import random
 import sys
 import typing
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 import pytest
@@ -79,21 +79,27 @@ def _with(msg: Any, name: str, value: Any) -> Any:
     return new
 
 
-@pytest.mark.parametrize("schema", sorted(message_types()))
-def test_quick_pretest_accepts_and_refuses_exactly_what_the_checkers_do(schema: str) -> None:
-    cls = message_types()[schema]
-    base = sample_message(cls, rng=random.Random(3))
-    assert outcome(encode, base) == outcome(reference_encode, base)
+def _field_variants(cls: type, base: Any) -> Iterator[tuple[str, Any, Any]]:
+    """(field name, value, message) for every variant of every field of ``base`` (an integer
+    field without a declared minimum is checked against 0, as the codec does)."""
     hints = typing.get_type_hints(cls)
-    n_checked = 0
     for f in dataclasses.fields(cls):
         meta = dict(f.metadata)
         if hints[f.name] is int or typing.get_args(hints[f.name])[:1] == (int,):
             meta.setdefault("minimum", 0)
         for v in _variants(getattr(base, f.name), meta):
-            msg = _with(base, f.name, v)
-            assert outcome(encode, msg) == outcome(reference_encode, msg), (f.name, v)
-            n_checked += 1
+            yield f.name, v, _with(base, f.name, v)
+
+
+@pytest.mark.parametrize("schema", sorted(message_types()))
+def test_quick_pretest_accepts_and_refuses_exactly_what_the_checkers_do(schema: str) -> None:
+    cls = message_types()[schema]
+    base = sample_message(cls, rng=random.Random(3))
+    assert outcome(encode, base) == outcome(reference_encode, base)
+    n_checked = 0
+    for name, v, msg in _field_variants(cls, base):
+        assert outcome(encode, msg) == outcome(reference_encode, msg), (name, v)
+        n_checked += 1
     assert n_checked > 20
 
 
@@ -122,19 +128,13 @@ def test_the_fused_encoder_gives_the_reference_bytes_or_hands_over(schema: str) 
     fused = _fused_encoder(cls, _plan(cls))
     base = sample_message(cls, rng=random.Random(3))
     assert fused(base) == reference_encode(base)
-    hints = typing.get_type_hints(cls)
     n_handed_over = 0
-    for f in dataclasses.fields(cls):
-        meta = dict(f.metadata)
-        if hints[f.name] is int or typing.get_args(hints[f.name])[:1] == (int,):
-            meta.setdefault("minimum", 0)
-        for v in _variants(getattr(base, f.name), meta):
-            msg = _with(base, f.name, v)
-            got = outcome(fused, msg)
-            if got == ("ok", None):
-                n_handed_over += 1
-            else:
-                assert got == outcome(reference_encode, msg), (f.name, v)
+    for name, v, msg in _field_variants(cls, base):
+        got = outcome(fused, msg)
+        if got == ("ok", None):
+            n_handed_over += 1
+        else:
+            assert got == outcome(reference_encode, msg), (name, v)
     assert n_handed_over > 10
 
 
