@@ -131,3 +131,52 @@ def test_uci_and_arup_bad_files(tmp_path):
     p = write(tmp_path, arup + "2017-02-01 00:00:00,d1,2017-02-01 00:00:00,0.5,2,0,0\n", "a.csv")
     with pytest.raises(OccupancyDataError, match=r"a\.csv:2: .*'0\.5' in column 'value' is not 0 or 1"):
         load_arup(p)
+
+
+@pytest.mark.parametrize("text", [
+    "2017-02-01 00:00:00", "2017-02-01 23:59:59", "2016-02-29 12:30:05", "1969-12-31 23:59:59",
+    " 2015-02-02 14:19:00 ", "2017-02-01 00:00", "2017-2-1 0:00:00", "2017/02/01 00:00:00",
+    "2017-02-01T00:00:00", "2017-02-01 00:00:00.5", "2017-02-01 ٠١:00:00",   # other digits: full parse
+])
+def test_clock_fast_path_reads_as_the_full_parse(text: str):
+    """The 'YYYY-MM-DD HH:MM:SS' fast path of _Clock.seconds gives the full parse's seconds."""
+    from thermalsim.occupancy.datasets import _EPOCH, _Clock
+    from thermalsim.timeparse import parse_timestamp, to_local
+
+    want = (to_local(parse_timestamp(text.strip()), None) - _EPOCH).total_seconds()
+    clock = _Clock(None)
+    assert clock.seconds(text, "f.csv", 2) == want
+    assert clock.seconds(text, "f.csv", 3) == want      # the date's midnight now kept
+    assert clock.aware is False
+
+
+@pytest.mark.parametrize("text, reason", [
+    ("2017-02-30 00:00:00", "day is out of range"),
+    ("2017-13-01 00:00:00", "month must be in 1..12"),
+    ("2017-02-01 24:00:00", "hour must be in 0..23"),
+    ("2017-02-01 00:60:00", "minute must be in 0..59"),
+    ("2017-02-01 00:00:60", "second must be in 0..59"),
+    ("2017-02-01 0a:00:00", "unparsable timestamp"),
+])
+def test_clock_fast_path_leaves_bad_stamps_to_the_full_parse(text: str, reason: str):
+    from thermalsim.occupancy.datasets import _Clock
+
+    clock = _Clock(None)
+    clock.seconds("2017-02-01 00:00:00", "f.csv", 2)      # the date's midnight kept
+    with pytest.raises(OccupancyDataError, match=reason) as err:
+        clock.seconds(text, "f.csv", 7)
+    assert err.value.line == 7
+
+
+def test_clock_fast_path_keeps_the_one_convention_rule():
+    from thermalsim.occupancy.datasets import _Clock
+
+    zone = dt.timezone(dt.timedelta(hours=1))
+    clock = _Clock(zone)
+    clock.seconds("2017-02-01 00:00:00+01:00", "f.csv", 2)
+    with pytest.raises(OccupancyDataError, match="has no UTC offset"):
+        clock.seconds("2017-02-01 00:00:30", "f.csv", 3)
+    clock = _Clock(zone)
+    clock.seconds("2017-02-01 00:00:00", "f.csv", 2)
+    with pytest.raises(OccupancyDataError, match="has a UTC offset"):
+        clock.seconds("2017-02-01 00:00:30+01:00", "f.csv", 3)

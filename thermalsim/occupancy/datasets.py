@@ -70,7 +70,7 @@ import datetime as _dt
 import math
 import os
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Union
@@ -200,10 +200,27 @@ class _Clock:
 
     zone: _dt.tzinfo | None
     aware: bool | None = None   # None until the first timestamp
+    #: seconds of local midnight per date text ('YYYY-MM-DD') seen by the fast path
+    midnights: dict[str, float] = field(default_factory=dict)
 
     def seconds(self, text: str, path: str, line: int) -> float:
         """Seconds since 1970-01-01 00:00 local time of one timestamp."""
         s = text.strip()
+        # the bundled files' form 'YYYY-MM-DD HH:MM:SS' without offset, as the full parse below
+        # would read it: midnight of the date (parsed once per date) plus the time of day; any
+        # other text, an out-of-range field or a file with offsets takes the full parse
+        if (len(s) == 19 and self.aware is not True and s[10] == " " and s[13] == ":" and s[16] == ":"
+                and s.isascii()):
+            hh, mm, ss = s[11:13], s[14:16], s[17:19]
+            if hh.isdigit() and mm.isdigit() and ss.isdigit():
+                h, m, sec = int(hh), int(mm), int(ss)
+                if h < 24 and m < 60 and sec < 60:
+                    base = self.midnights.get(s[:10])
+                    if base is None:
+                        base = self._midnight(s[:10])
+                    if base is not None:
+                        self.aware = False
+                        return base + (h * 3600 + m * 60 + sec)
         if not s:
             raise OccupancyDataError(path, line, "empty timestamp")
         try:
@@ -227,8 +244,27 @@ class _Clock:
         local = to_local(stamp, self.zone)
         return (local - _EPOCH).total_seconds()
 
+    def _midnight(self, date: str) -> float | None:
+        """Seconds of 00:00 local time of a 'YYYY-MM-DD' date (kept), None if it is not one."""
+        y, mo, d = date[:4], date[5:7], date[8:10]
+        if not (date[4] == "-" and date[7] == "-" and y.isdigit() and mo.isdigit() and d.isdigit()):
+            return None
+        try:
+            day = _dt.datetime(int(y), int(mo), int(d))
+        except ValueError:
+            return None                      # the full parse names what is wrong
+        value = self.midnights[date] = (day - _EPOCH).total_seconds()
+        return value
+
+
+#: the texts of an occupied flag as the bundled files write them, and their value
+_OCCUPIED_TEXT = {"0": 0, "1": 1, "0.0": 0, "1.0": 1}
+
 
 def _parse_occupied(text: str, column: str, path: str, line: int) -> int:
+    known = _OCCUPIED_TEXT.get(text)
+    if known is not None:
+        return known
     s = text.strip()
     if not s:
         raise OccupancyDataError(path, line, f"empty value in column {column!r} (must be 0 or 1)")
@@ -302,7 +338,7 @@ def _read_rows(
         try:
             for row in reader:
                 line = reader.line_num
-                if not row or all(not c.strip() for c in row):
+                if not row or not "".join(row).strip():   # every cell blank
                     continue  # blank line
                 if row_number_column and len(row) == n_head + 1:
                     row = row[1:]  # R write.table style: unnamed leading row number
@@ -318,7 +354,9 @@ def _read_rows(
                         raise OccupancyDataError(label, line, f"empty {space_col!r}")
                 else:
                     space = default_space
-                s = series.setdefault(space, _Series([], [], []))
+                s = series.get(space)
+                if s is None:
+                    s = series[space] = _Series([], [], [])
                 if s.times_s and t <= s.times_s[-1]:
                     prev = _EPOCH + _dt.timedelta(seconds=s.times_s[-1])
                     where = (
