@@ -8,7 +8,8 @@ A service core never touches the bus. It declares what it reads and publishes
    on the same tick;
 2. ``step(k, inputs)`` once every input the declaration requires at tick k is in:
    ``inputs.get(topic)`` returns the tick-k message, ``inputs.get(topic, lag=1)`` the
-   tick-(k-1) one; asking for anything undeclared is an error.
+   tick-(k-1) one; asking for anything undeclared is an error. ``inputs`` is valid during the
+   call only (the runtime reuses the object for the next step): keep the messages, not it.
 
 What a core computes therefore never depends on arrival order, and the same core gives the
 same outputs in one process or many (docs/causality.md).

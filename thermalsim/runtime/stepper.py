@@ -55,6 +55,7 @@ class Stepper:
         self._inputs = {i.topic for i in spec.inputs}
         self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
         self._now = frozenset(i.topic for i in spec.inputs if i.lag_ticks == 0)
+        self._tick_inputs = TickInputs(0, self._by_tick, self._allowed, None, self._now)
         #: something arrived since ``advance`` last stopped for want of inputs
         self.fresh = True
         # a core that keeps ServiceCore's release (it publishes nothing then) is not called for it
@@ -145,7 +146,7 @@ class Stepper:
         limit = until if until < self.n_ticks else self.n_ticks
         self.fresh = False
         core, by_tick, keep, records_all = self.core, self._by_tick, self._keep, self.records_all
-        schedule, period, allowed, owns, now = self._schedule, self._period, self._allowed, self._owns_inbox, self._now
+        schedule, period, owns, inputs = self._schedule, self._period, self._owns_inbox, self._tick_inputs
         outputs, name, steps = self._outputs, self.name, self._steps
         k = self.next_tick
         while k < limit:
@@ -162,8 +163,12 @@ class Stepper:
                 if bucket is None or topic not in bucket:
                     return out
             if steps:
-                stepped = core.step(k, TickInputs(k, by_tick, allowed, self.records.pop(k, []) if records_all
-                                                  else None, now))
+                # one TickInputs per stepper, moved to tick k (a core uses it during step only)
+                inputs.tick = k
+                inputs._bucket = by_tick.get(k)
+                if records_all:
+                    inputs.records = self.records.pop(k, [])
+                stepped = core.step(k, inputs)
                 if stepped:
                     for topic, msg in stepped:           # _check, inlined (a step per tick)
                         if topic not in outputs or msg.tick != k or msg.source != name:
