@@ -323,6 +323,13 @@ def _fused_encoder(cls: type[Any], plan: "_Plan") -> typing.Callable[[Any], byte
 _FUSED: dict[type[Any], typing.Callable[[Any], bytes | None]] = {}   # a cache, filled on first encode
 
 
+def fused_encoder(cls: type[Any]) -> typing.Callable[[Any], bytes | None]:
+    """The generated encoder ``encode`` uses for a message of exactly class ``cls`` (no
+    limits): its bytes, or None where it doubts a value - then call ``encode``, which names
+    the field. For a hot path that knows the class of what it encodes."""
+    return _FUSED.get(cls) or _fused_encoder(cls, _PLANS.get(cls) or _plan(cls))
+
+
 def message_builder(cls: type[T]) -> typing.Callable[..., T]:
     """A constructor of message class ``cls`` for hot paths: called with the fields (by keyword
     or in definition order) it returns what ``cls(...)`` returns - an instance equal to it, with

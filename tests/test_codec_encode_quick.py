@@ -122,10 +122,11 @@ def test_the_fused_encoder_gives_the_reference_bytes_or_hands_over(schema: str) 
     """The generated per-class encoder (``_fused_encoder``) is what ``encode`` runs first: for a
     valid message it gives the reference bytes itself; for any value it doubts it returns None
     (the general path then names the field) - never other bytes, never a different error."""
-    from thermalsim.protocols.codec import _fused_encoder
+    from thermalsim.protocols.codec import _fused_encoder, fused_encoder
 
     cls = message_types()[schema]
     fused = _fused_encoder(cls, _plan(cls))
+    assert fused_encoder(cls) is fused       # the public accessor (the in-process driver's) is this one
     base = sample_message(cls, rng=random.Random(3))
     assert fused(base) == reference_encode(base)
     n_handed_over = 0

@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from thermalsim.outputs import OutputError
 from thermalsim.protocols import encode
-from thermalsim.protocols.codec import validate
+from thermalsim.protocols.codec import fused_encoder, validate
 from thermalsim.runtime.core import RecorderCore
 from thermalsim.runtime.declare import RUN_AHEAD_TICKS
 from thermalsim.runtime.plan import Plan, build_plan
@@ -64,13 +64,15 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
     watchers = tuple(observers)
     # per topic: whether it is recorded (then encoded, which validates it, else validated), the
     # recorders that keep its bytes, and whether a stepper reads it as a declared input (then it
-    # goes to the inbox, once per tick: a second one is refused as a stepper's offer refuses it)
-    delivery: dict[str, tuple[bool, tuple[Stepper, ...], bool]] = {}
+    # goes to the inbox, once per tick: a second one is refused as a stepper's offer refuses it),
+    # the declared class and its generated encoder (``encode`` for anything else or in doubt)
+    delivery: dict[str, tuple[bool, tuple[Stepper, ...], bool, type, Callable[[Any], bytes | None]]] = {}
     for topic, output in graph.outputs.items():
         recs = tuple(st for st in recorders if output.recorded and st.name != graph.owners[topic])
         reads = tuple(st for st in steppers if not st.records_all and topic in st.spec.subscriptions())
         scheduled_for = tuple(st for st in recs if any(i.topic == topic for i in st.spec.inputs))
-        delivery[topic] = (output.recorded, recs, bool(reads or scheduled_for))
+        delivery[topic] = (output.recorded, recs, bool(reads or scheduled_for), output.message,
+                           fused_encoder(output.message) if output.recorded else encode)
     keep = max(st.spec.max_lag_ticks for st in steppers)
     dropped = 0                                   # inbox ticks below this are gone
 
@@ -91,7 +93,7 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                     for topic, msg in st.advance(grant):
                         # route: validate once (by encoding, where a recorder needs the bytes), keep
                         # it once for every reader, hand its bytes to the recorders, then the observers
-                        recorded, recs, stored = delivery[topic]
+                        recorded, recs, stored, declared, fused = delivery[topic]
                         tick = msg.tick
                         bucket: dict[str, Any] | None = None
                         if stored:
@@ -102,7 +104,9 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
                                 raise Rejected(f"duplicate message on '{topic}' for tick {tick} "
                                                f"(the first one is kept)")
                         if recorded:
-                            raw = encode(msg)
+                            raw = fused(msg) if type(msg) is declared else None
+                            if raw is None:
+                                raw = encode(msg)
                             for rec in recs:
                                 if tick >= rec.next_tick:
                                     records = rec.records.get(tick)
