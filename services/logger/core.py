@@ -13,6 +13,7 @@ control plane (grants, progress, start-up) is not recorded.
 """
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import operator
@@ -31,13 +32,21 @@ _by_topic = operator.itemgetter(0)
 
 
 def software_versions() -> dict[str, str]:
+    """The versions recorded with a run: Python, the protocol and the main distributions."""
+    return dict(_versions_read_once())
+
+
+@functools.lru_cache(maxsize=1)
+def _versions_read_once() -> tuple[tuple[str, str], ...]:
+    # read from the installed metadata once per process (16 file reads per run otherwise): the
+    # code a process runs is what it imported, so a later reinstall would not change it either
     out = {"python": platform.python_version(), "protocol": PROTOCOL_VERSION}
     for dist in ("thermalsim", "eclipse-zenoh", "mcap", "msgpack", "numpy", "scipy", "pyomo", "highspy"):
         try:
             out[dist] = im.version(dist)
         except im.PackageNotFoundError:
             out[dist] = "not installed"
-    return out
+    return tuple(out.items())
 
 
 class LoggerCore(RecorderCore):
