@@ -95,3 +95,22 @@ def test_eligible_actuals_share_days_across_levels(make_scenario):
     for e in (5.0, 20.0):
         achieved = [p.achieved_error_pct for p in cores[e].assignment.picks]
         assert all(abs(a - e) <= base.occupancy_tolerance_pct for a in achieved)
+
+
+def test_occupancy_core_forecasts_are_the_injectors(make_scenario):
+    """The core forms each decision's forecast from rows made once per run: the same values as
+    ``injector.forecast_at`` (with an injected error), and its error past the data."""
+    from thermalsim.services.occupancy.core import OccupancyCore
+
+    sc = load_scenario(make_scenario("fc", hours=2.0, error=20.0, pattern=3))
+    core = OccupancyCore.for_scenario(sc, sc.run_id)
+    n_checked = 0
+    for tick in range(0, sc.n_ticks, core.period):
+        msgs = dict(core.release(tick))
+        want = core.injector.forecast_at(tick, core.horizon)
+        assert msgs["occupancy/forecast"].occupied == tuple(tuple(int(x) for x in want[r]) for r in core.rooms)
+        n_checked += 1
+    assert n_checked == sc.n_ticks // core.period
+    past = core.injector.n_ticks - core.horizon * 20 + 20        # the horizon runs one interval past the data
+    with pytest.raises(ValueError, match="data end at"):
+        core.release(past)
