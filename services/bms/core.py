@@ -23,7 +23,8 @@ wall time of tick 0 and T = 30 s / speed):
 
 Safety: at start-up every command point is relinquished (a crashed run may have left values
 at the adapter's priority; they are reported); a watchdog thread relinquishes every point when
-no controller command arrives for ``watchdog.periods`` decision periods of wall time; on stop,
+no controller command arrives for ``watchdog.periods`` decision periods of wall time, and
+nothing (not even a SPOT set point) is written again until a controller command arrives; on stop,
 abort or a fatal reading fault every point is relinquished, handing the building back to its
 own control. Faults are ErrorReports naming the point (``svc/<name>/error``).
 """
@@ -121,6 +122,9 @@ class BmsCore(ServiceCore):
         self.relinquished = True                       # nothing of ours is in the priority arrays
         self.events: list[tuple[str, str]] = []        # (topic, reason) waiting to be published
         self.lock = threading.Lock()
+        # held around every write to the device and around the watchdog's fire and relinquish:
+        # a write computed before the watchdog fired never lands after its relinquish
+        self.io_lock = threading.Lock()
         self.anchor: float | None = None
         self.readings: dict[str, Reading] = {}
         self.judged: dict[str, float] = {}
@@ -172,12 +176,15 @@ class BmsCore(ServiceCore):
     def _watchdog_loop(self) -> None:
         period = min(0.05, self.tick_wall_s / 2)
         while not self._stop.wait(period):
-            if self.watchdog.due(time.monotonic()):
+            with self.io_lock:
+                if not self.watchdog.due(time.monotonic()):
+                    continue
                 msg = (f"no controller command for {self.watchdog.timeout_s:.2f} s of wall time "
-                       f"({self.pm.watchdog_periods} decision periods): every point relinquished")
+                       f"({self.pm.watchdog_periods} decision periods): every point relinquished until the "
+                       "controller commands again")
                 log.error("watchdog: %s", msg)
                 self.relinquish_all("watchdog")
-                self._event("bms/watchdog", msg)
+            self._event("bms/watchdog", msg)
 
     def _event(self, topic: str, reason: str) -> None:
         with self.lock:
@@ -280,7 +287,9 @@ class BmsCore(ServiceCore):
             cmd = inputs.get("control/ahu", lag=self.sc.command_delay_ticks)
             if cmd.room_ids != self.rooms:
                 raise ValueError(f"control/ahu room_ids {cmd.room_ids} do not match the building {self.rooms}")
-            if self.watchdog.command(time.monotonic()):
+            with self.io_lock:
+                resumed = self.watchdog.command(time.monotonic())
+            if resumed:
                 self._event("bms/watchdog", "controller commands again: taking the points back")
             targets["ahu.supply_temp_sp_c"] = cmd.supply_temp_c
             targets["ahu.recirc_sp"] = cmd.recirc_fraction
@@ -317,10 +326,15 @@ class BmsCore(ServiceCore):
                 if refresh or prev is None or c.value != prev:
                     writes[p] = c.value
         t0 = time.perf_counter()
-        try:
-            refused = self.link.write(writes)
-        except DeviceUnreachable as exc:
-            refused = {p.field: str(exc) for p in writes}
+        with self.io_lock:
+            if self.watchdog.fired:
+                # relinquished by the watchdog: nothing is written - the SPOT set points neither -
+                # until a controller command takes the points back (docs/bms.md, safety)
+                return notes, [], 0
+            try:
+                refused = self.link.write(writes)
+            except DeviceUnreachable as exc:
+                refused = {p.field: str(exc) for p in writes}
         self.io_wall_s += time.perf_counter() - t0
         if self.anchor is not None and log.isEnabledFor(logging.DEBUG):
             log.debug("tick %d: wrote %d point(s) by %.4f s after tick 0: %s", tick, len(writes),

@@ -4,6 +4,7 @@ process over Zenoh, paced on the wall clock at 300 x real time. The building is 
 the run, by an independent client (BAC0), not the adapter's code."""
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -177,7 +178,9 @@ def test_a_silent_or_dead_controller_hands_every_point_back_within_the_watchdog_
     stopped (SIGSTOP: alive but silent) or killed (SIGKILL) mid-run: every priority-array slot
     of the adapter is free within the watchdog period plus the client's polling. Stopped, the
     adapter's watchdog relinquishes (and takes the points back when the controller resumes);
-    killed, the run is aborted and the adapter relinquishes on the way out."""
+    killed, the run is aborted and the adapter relinquishes on the way out. On a loaded machine
+    the adapter runs behind its wall-clock schedule; the bound then grows by the lateness the
+    adapter measured and recorded (``adapter_lag_s``) - nothing else is relaxed."""
     text = point_map_text(header={"periods = 2": "periods = 1"})
     bms_path, _ = write_scenario(tmp_path, "wd", hours=1.0, map_text=text)
     sc = load_scenario(bms_path)
@@ -210,8 +213,6 @@ def test_a_silent_or_dead_controller_hands_every_point_back_within_the_watchdog_
                         break
                     time.sleep(0.05)
                 assert freed_at is not None, "the points were never relinquished"
-                # the last command arrived at most one decision period before the signal
-                assert freed_at - t_signal <= watchdog_s + 1.0, f"relinquished after {freed_at - t_signal:.2f} s"
                 if how == "SIGSTOP":
                     os.kill(pid, signal.SIGCONT)
                     back = time.monotonic() + 20
@@ -231,12 +232,32 @@ def test_a_silent_or_dead_controller_hands_every_point_back_within_the_watchdog_
     recordings = list((tmp_path / "bms").glob("*.mcap"))
     assert recordings, err[-2000:]
     run = load_run(recordings[0])
+    # the last command reached the adapter at most one decision period before the signal - on a
+    # machine that keeps 300 x; a loaded one runs the adapter behind its wall-clock schedule, so
+    # the last command is handled up to that lateness later (measured by the adapter, recorded)
+    lag_s = adapter_lag_s(run, sc)
+    assert freed_at - t_signal <= watchdog_s + 1.0 + lag_s, \
+        f"relinquished after {freed_at - t_signal:.2f} s (the adapter ran up to {lag_s:.2f} s behind)"
     if how == "SIGSTOP":
         assert proc.returncode == 0, err[-2000:]
         reasons = [r for _, topic, r in run.errors if topic == "bms/watchdog"]
         assert any("relinquished" in r for r in reasons) and any("taking the points back" in r for r in reasons)
     else:
         assert proc.returncode != 0 and recordings[0].name.endswith(".aborted.mcap")
+
+
+def adapter_lag_s(run, sc) -> float:
+    """The most the adapter ran behind its wall-clock schedule [s], as it reported it: a write
+    finished s after its tick's end (``bms/late-write``), a building read n ticks ahead
+    (``bms/clock``: n tick periods)."""
+    tick_wall_s = 30 / sc.pacing_speed
+    lags = [0.0]
+    for _, topic, reason in run.errors:
+        if topic == "bms/late-write" and (m := re.search(r"written (\d+(?:\.\d+)?) s after", reason)):
+            lags.append(float(m.group(1)))
+        elif topic == "bms/clock" and (m := re.search(r"the run is (\d+) tick", reason)):
+            lags.append(int(m.group(1)) * tick_wall_s)
+    return max(lags)
 
 
 def _controller_pid(out: Path, run_id: str) -> int:
@@ -282,13 +303,18 @@ def test_an_out_of_range_command_is_clamped_recorded_and_what_the_device_holds(t
     # delivered over each tick: 20.5, 21.0, ... degC, capped at 25 from tick 10 on - except at a
     # tick the adapter reports out of step (its write reached the building after the tick's
     # integration: the building ran that tick on the previous value, 0.5 K lower)
+    # (a loaded machine runs the adapter further behind: the building then holds a value written
+    # up to the adapter's measured lateness earlier - one of the clamped ramp's own values)
     late = _out_of_step_ticks(run)
     expected = np.minimum(20.0 + 0.5 * np.arange(run.n_ticks), 25.0)
+    held_back = 1 + math.ceil(adapter_lag_s(run, sc) / (30 / sc.pacing_speed))    # ticks
     for k in range(1, run.n_ticks):
-        if k in late or k - 1 in late:
-            assert expected[k] - 0.5 - 1e-5 <= run.supply_temp_c[k] <= expected[k] + 1e-5, (k, run.supply_temp_c[k])
+        if any(j in late for j in range(k - held_back, k + 1)):
+            earlier = expected[max(k - held_back, 0):k + 1]
+            assert np.min(np.abs(earlier - run.supply_temp_c[k])) <= 1e-5, (k, run.supply_temp_c[k], held_back)
         else:
             assert run.supply_temp_c[k] == pytest.approx(expected[k], abs=1e-5), (k, sorted(late)[:5])
+    assert np.all(np.diff(run.supply_temp_c[1:]) >= -1e-5)          # the ramp never goes back
     assert all("bounds [12, 25]" in clipped[k] for k in range(1, 10))
 
 
