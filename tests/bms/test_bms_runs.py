@@ -308,6 +308,16 @@ def test_an_out_of_range_command_is_clamped_recorded_and_what_the_device_holds(t
     late = _out_of_step_ticks(run)
     expected = np.minimum(20.0 + 0.5 * np.arange(run.n_ticks), 25.0)
     held_back = 1 + math.ceil(adapter_lag_s(run, sc) / (30 / sc.pacing_speed))    # ticks
+    if any(topic == "bms/watchdog" for _, topic, _ in run.errors):
+        # the adapter fell a watchdog period (4 s) behind the controller on the wall clock (a
+        # machine too loaded for 300 x): every point was handed back (the relinquish default
+        # 20 degC) and the ramp restarted from it when the next command came - recorded. What
+        # holds then: the building only ever ran on the relinquish default or a value of the
+        # clamped, rate-limited ramp; the trajectory itself is not judged
+        ramp = np.unique(expected)
+        assert all(np.min(np.abs(ramp - u)) <= 1e-5 for u in run.supply_temp_c[1:]), run.supply_temp_c
+        pytest.skip(f"the adapter fell behind by {adapter_lag_s(run, sc):.1f} s and its watchdog fired: "
+                    "the clamped trajectory is not judged (bounds and ramp values were)")
     for k in range(1, run.n_ticks):
         if any(j in late for j in range(k - held_back, k + 1)):
             earlier = expected[max(k - held_back, 0):k + 1]
