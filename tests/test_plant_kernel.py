@@ -148,3 +148,23 @@ def test_the_float_kernel_equals_the_array_equations_bit_for_bit(model: str, n_r
         for name in ("t_base_c", "delta_k", "t_un_c"):
             assert getattr(got.state, name).tobytes() == getattr(want_state, name).tobytes(), name
         assert got.power == want_power and got.total_flow_m3_s == want_flow
+
+
+def test_the_kernels_power_is_the_dataclass_ahu_power_and_ahu_power_kw_bit_for_bit():
+    """``ahu_power_terms`` (the AHU constants unpacked once) builds ``AhuPower`` without the
+    frozen dataclass's ``__init__``: an equal instance, the same ``__dict__`` order, and the
+    same floats as ``ahu_power_kw`` (Eq. 8) for heating, cooling and no flow."""
+    from thermalsim.physics.params import PhysicalParams
+    from thermalsim.physics.power import AhuPower, ahu_power_kw, ahu_power_terms
+
+    p = PhysicalParams()
+    for v, u, t_mx, spot in ((0.5, 30.0, 12.3, 1.25), (0.25, 14.0, 22.0, 0.0), (0.0, 20.0, 20.0, 0.5)):
+        got = ahu_power_terms(v, u, t_mx, spot, p.rho_sigma_kj_m3_k, p.eta_heating, p.eta_cooling, p.k_fan_kw_s2_m6)
+        want = ahu_power_kw(total_flow_m3_s=v, supply_temp_c=u, t_mixed_c=t_mx, spot_heater_kw=spot, params=p)
+        t_cu = min(u, t_mx)
+        g = p.rho_kg_m3 * p.sigma_kj_kg_k * v
+        literal = AhuPower(heating_kw=g * (u - t_cu) / p.eta_heating, cooling_kw=g * (t_mx - t_cu) / p.eta_cooling,
+                           fan_kw=p.k_fan_kw_s2_m6 * v * v, spot_heater_kw=spot, t_mixed_c=t_mx, t_coil_c=t_cu)
+        assert type(got) is AhuPower and got == want == literal
+        assert list(vars(got).items()) == list(vars(literal).items())
+        assert got.total_kw == literal.total_kw

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 
 from thermalsim.building import Building
 from thermalsim.physics.params import PhysicalParams
-from thermalsim.physics.power import AhuPower, ahu_power_kw, mixed_air_temperature
+from thermalsim.physics.power import AhuPower, ahu_power_terms, mixed_air_temperature
 from thermalsim.physics.thermal import RoomState, two_region_step
 
 PlantModel = Literal["two-region-conserving", "two-region-literal", "single-region"]
@@ -151,6 +151,8 @@ class PlantKernel:
                                  [q_oc + q_ap for q_oc, q_ap in zip(per_room["q_oc_kw"], per_room["q_ap_kw"])]))
         object.__setattr__(self, "_rooms", coefficients)
         object.__setattr__(self, "_q_he_kw", tuple(per_room["q_he_kw"]))
+        a = self.ahu_params        # Eq. 8's constants: rho sigma [kJ/(m^3 K)], eta_h, eta_c [-], k_f [kW s^2/m^6]
+        object.__setattr__(self, "_ahu", (a.rho_sigma_kj_m3_k, a.eta_heating, a.eta_cooling, a.k_fan_kw_s2_m6))
 
     def step(self, state: RoomState, inputs: PlantInputs) -> PlantTick:
         """One tick: next state (Eq. 1 or Eqs. 4-7) and AHU power (Eq. 8) [1]; see ``plant_tick``."""
@@ -204,8 +206,8 @@ class PlantKernel:
         t_return = _sum(t_un_c) / n
         t_mx = mixed_air_temperature(t_return, t_out, float(recirc_fraction))
         q_he_kw: tuple[float, ...] = self._q_he_kw                   # type: ignore[attr-defined]
-        power = ahu_power_kw(total_flow_m3_s=total_flow, supply_temp_c=u, t_mixed_c=float(t_mx),
-                             spot_heater_kw=_sum([q * h for q, h in zip(q_he_kw, duty)]), params=self.ahu_params)
+        power = ahu_power_terms(total_flow, u, float(t_mx), _sum([q * h for q, h in zip(q_he_kw, duty)]),
+                                *self._ahu)                   # type: ignore[attr-defined]
         return t_next, d_next, t_un_next, power, total_flow
 
 

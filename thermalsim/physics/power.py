@@ -65,17 +65,40 @@ def ahu_power_kw(*, total_flow_m3_s: float, supply_temp_c: float, t_mixed_c: flo
     """Eq. 8 in [1] on plain floats, the SPOT heaters' power Q_he sum S_he [kW] already summed
     (``ahu_power`` sums it; the plant kernel sums it room by room): flow V [m^3/s], supply
     temperature u and mixed-air temperature T_mx [degC]."""
+    return ahu_power_terms(total_flow_m3_s, supply_temp_c, t_mixed_c, spot_heater_kw, params.rho_sigma_kj_m3_k,
+                           params.eta_heating, params.eta_cooling, params.k_fan_kw_s2_m6)
+
+
+def ahu_power_terms(total_flow_m3_s: float, supply_temp_c: float, t_mixed_c: float, spot_heater_kw: float,
+                    rho_sigma_kj_m3_k: float, eta_heating: float, eta_cooling: float,
+                    k_fan_kw_s2_m6: float) -> AhuPower:
+    """``ahu_power_kw`` with the AHU constants given (rho sigma [kJ/(m^3 K)], the coil
+    efficiencies [-], the fan coefficient [kW s^2/m^6]): what a caller stepping many ticks
+    unpacks once (the plant kernel). Eq. 8 in [1] with T_cu = min(u, T_mx)."""
     v = total_flow_m3_s
     t_cu = min(supply_temp_c, t_mixed_c)
-    g = params.rho_sigma_kj_m3_k * v
-    return AhuPower(
-        heating_kw=g * (supply_temp_c - t_cu) / params.eta_heating,
-        cooling_kw=g * (t_mixed_c - t_cu) / params.eta_cooling,
-        fan_kw=params.k_fan_kw_s2_m6 * v * v,
-        spot_heater_kw=spot_heater_kw,
-        t_mixed_c=t_mixed_c,
-        t_coil_c=t_cu,
-    )
+    g = rho_sigma_kj_m3_k * v
+    return _new_ahu_power(g * (supply_temp_c - t_cu) / eta_heating, g * (t_mixed_c - t_cu) / eta_cooling,
+                          k_fan_kw_s2_m6 * v * v, spot_heater_kw, t_mixed_c, t_cu)
+
+
+def _new_ahu_power(heating_kw: float, cooling_kw: float, fan_kw: float, spot_heater_kw: float, t_mixed_c: float,
+                   t_coil_c: float) -> AhuPower:
+    """``AhuPower(...)`` with the fields in order: an equal instance with the same ``__dict__``
+    (same order), without the frozen dataclass's ``object.__setattr__`` per field (a tick's
+    power is built once per tick; tests/test_plant_kernel.py holds the two equal)."""
+    power = _NEW(AhuPower)
+    d = power.__dict__
+    d["heating_kw"] = heating_kw
+    d["cooling_kw"] = cooling_kw
+    d["fan_kw"] = fan_kw
+    d["spot_heater_kw"] = spot_heater_kw
+    d["t_mixed_c"] = t_mixed_c
+    d["t_coil_c"] = t_coil_c
+    return power
+
+
+_NEW = object.__new__
 
 
 def energy_kwh(power_kw: ArrayLike, tau_s: float) -> float:
