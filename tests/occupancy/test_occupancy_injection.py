@@ -204,3 +204,44 @@ def test_ar1_std_grows_with_level():
 def test_ar1_horizon_limit():
     with pytest.raises(ValueError, match="48 h"):
         apply_forecast_error(np.zeros(49 * 6 + 1), "low", np.random.default_rng(0), step_s=600)
+
+
+def test_patterns_with_the_actual_pool_index_pick_what_the_full_comparison_picks():
+    """``actual_index`` (the assignment knows where it drew the actual string) reads the
+    reference from the error matrix instead of comparing with every pool string: the same
+    reference (the first of equal strings), distances, picks and errors - also for a string
+    with duplicates earlier in the pool, and an index that does not hold the string is ignored."""
+    from thermalsim.occupancy.error_matrix import hamming_matrix
+
+    base = random_pool(200, 7)
+    pool = np.concatenate([base, base[[12, 30, 30]]])          # rows 200-202 repeat rows 12 and 30
+    pool.setflags(write=False)
+    matrix = hamming_matrix(pool)
+    picked = 0
+    for i in (0, 12, 30, 200, 201, 202, 45):
+        for error in (0, 15, 20, 25):
+            full = _outcome(pool[i], pool, error, matrix=matrix)
+            known = _outcome(pool[i], pool, error, matrix=matrix, actual_index=i)
+            if isinstance(full, str):                # too few candidates: the same error either way
+                assert known == full
+            else:
+                assert _same_injections(known, full), (i, error)
+                picked += 1
+    assert picked >= 20               # most (string, level) pairs have candidates
+    assert patterns(pool[201], pool, 0, 1, seed=5, matrix=matrix, actual_index=201)[0].reference_index == 30
+    wrong = _outcome(pool[3], pool, 0, matrix=matrix, actual_index=4)
+    assert _same_injections(wrong, _outcome(pool[3], pool, 0, matrix=matrix))
+
+
+def _outcome(actual, pool, error, **kwargs):
+    try:
+        return patterns(actual, pool, error, 3, seed=5, day=1, room="r1", tolerance_pct=4, **kwargs)
+    except NoCandidateError as exc:
+        return str(exc)
+
+
+def _same_injections(a, b) -> bool:
+    fields = ("pool_index", "reference_index", "reference_distance_pct", "target_error_pct", "achieved_error_pct",
+              "distance_to_reference_pct")
+    return len(a) == len(b) and all(np.array_equal(x.bits, y.bits) and all(getattr(x, f) == getattr(y, f)
+                                                                             for f in fields) for x, y in zip(a, b))

@@ -288,12 +288,19 @@ def _make(
 
 
 def _reference_and_row(
-    actual: np.ndarray, pool: np.ndarray, matrix: np.ndarray | None
+    actual: np.ndarray, pool: np.ndarray, matrix: np.ndarray | None, actual_index: int | None = None
 ) -> tuple[int, float, np.ndarray]:
-    ref, ref_d = reference_index(actual, pool)
+    if matrix is not None and matrix.shape != (pool.shape[0], pool.shape[0]):
+        raise ValueError(f"matrix must be ({pool.shape[0]}, {pool.shape[0]})")
+    if matrix is not None and actual_index is not None and np.array_equal(pool[actual_index], actual):
+        # the actual string is pool[actual_index]: its reference is its first occurrence in the
+        # pool, the first zero of its error-matrix row (a distance is 0 only between equal
+        # strings: one differing sample is 1/2880) - what ``reference_index`` finds, without
+        # comparing it with every pool string
+        ref, ref_d = int(np.flatnonzero(matrix[actual_index] == 0)[0]), 0.0
+    else:
+        ref, ref_d = reference_index(actual, pool)
     if matrix is not None:
-        if matrix.shape != (pool.shape[0], pool.shape[0]):
-            raise ValueError(f"matrix must be ({pool.shape[0]}, {pool.shape[0]})")
         row = np.asarray(matrix[ref], dtype=np.float64)
     else:
         row = hamming_to_all(pool[ref], pool)
@@ -365,6 +372,7 @@ def patterns(
     replace: bool = False,
     pattern_indices: Sequence[int] | None = None,
     matrix: np.ndarray | None = None,
+    actual_index: int | None = None,
 ) -> list[Injection]:
     """The paper's erroneous patterns for one (day, room, error level).
 
@@ -386,6 +394,10 @@ def patterns(
     pattern_indices : sequence of int, optional
         Compute only these patterns (each < ``n_patterns``); same picks as in the
         full list.
+    actual_index : int, optional
+        Pool index of ``actual_bits`` where the caller drew it from the pool: with
+        ``matrix`` the reference is then read from the matrix (same result as
+        :func:`reference_index`; ignored if ``pool_bits[actual_index]`` differs).
 
     Returns
     -------
@@ -407,7 +419,7 @@ def patterns(
     wanted = list(range(n_patterns)) if pattern_indices is None else [int(p) for p in pattern_indices]
     if any(not 0 <= p < n_patterns for p in wanted):
         raise ValueError(f"pattern indices must be in [0, {n_patterns})")
-    ref, ref_d, row = _reference_and_row(actual, pool, matrix)
+    ref, ref_d, row = _reference_and_row(actual, pool, matrix, actual_index)
     if error_pct == 0:
         return [_make(actual, pool, None, ref, ref_d, row, 0.0) for _ in wanted]
     cand = candidates(row, error_pct, tolerance_pct, exclude=(ref,) if exclude_self else ())

@@ -364,6 +364,7 @@ def build_assignment(
                     pool.bits[a_idx], pool.bits, error_pct, n_patterns,
                     seed=seed, day=day, room=room, tolerance_pct=tolerance_pct,
                     replace=replace, pattern_indices=[pattern_index], matrix=pool.distances,
+                    actual_index=a_idx,
                 )[0]
             except NoCandidateError as exc:
                 raise NoCandidateError(
