@@ -194,3 +194,23 @@ def test_epw_malformed_files_name_file_line_field(write_epw):
         load_epw(p)
     with pytest.raises(ValueError, match="leap year"):
         load_epw(p, nominal_year=2016)
+
+
+def test_a_file_read_again_with_the_same_bytes_is_not_parsed_again_and_a_changed_or_bad_one_is(write_eccc):
+    """``bundled_weather`` keeps what it parsed by the file's bytes (a campaign worker reads
+    one file for thousands of runs): the same bytes give the same object, a rewritten file
+    (same path, same size) is parsed anew, and a file that fails keeps failing - nothing bad
+    is kept."""
+    from thermalsim.weather.hourly import _PARSED
+
+    path = write_eccc([("2016-01-01 00:00", "-3.5"), ("2016-01-01 01:00", "-4.0")])
+    first = bundled_weather(str(path))
+    misses = _PARSED.misses
+    assert bundled_weather(str(path)) is first and _PARSED.misses == misses
+    again = write_eccc([("2016-01-01 00:00", "-3.5"), ("2016-01-01 01:00", "-4.5")])   # same name and size
+    assert again == path and bundled_weather(str(path)).t_out_c.tolist() == [-3.5, -4.5]
+    bad = write_eccc([("2016-01-01 00:00", "-3.5"), ("2016-01-01 01:00", "x.5")])
+    for _ in range(2):
+        with pytest.raises(WeatherFileError, match="line 19: field .Temp"):
+            bundled_weather(str(bad))
+    assert bundled_weather("kitchener-waterloo-2016-01") is bundled_weather("kitchener-waterloo-2016-01")

@@ -28,12 +28,14 @@ from __future__ import annotations
 import calendar
 import csv
 import datetime as dt
+import hashlib
 import math
 import os
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Union
+from typing import TYPE_CHECKING, Any, Callable, Union
 
 import numpy as np
 
@@ -513,27 +515,71 @@ def load_weather_file(path: str | os.PathLike[str]) -> HourlyWeather:
                            "LOCATION,...) or an ECCC hourly CSV (\"Station Name\" ... \"Date/Time\")")
 
 
+class ParsedWeatherMemo:
+    """Weather files this process has read, reused by later runs (a campaign worker reads the
+    same file for thousands of runs; parsing it is most of the weather service's start-up).
+
+    The key is how the file was named and read plus the SHA-256 of its bytes, read again
+    for every run: a changed file is parsed again (and a bad one raises as before - only
+    files that parsed are kept). An ``HourlyWeather`` is immutable (frozen, read-only
+    arrays), so reusing one cannot change a result. At most ``max_entries`` are kept (least
+    recently used dropped).
+    """
+
+    def __init__(self, max_entries: int = 8):
+        self.max_entries = max_entries
+        self._parsed: OrderedDict[tuple[object, ...], HourlyWeather] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def clear(self) -> None:
+        self._parsed.clear()
+
+    def get(self, how: tuple[object, ...], source: WeatherSource, parse: Callable[[], HourlyWeather]) -> HourlyWeather:
+        try:
+            raw, _ = _read_bytes(source)
+        except WeatherFileError:
+            return parse()                   # the reader names the file it cannot read
+        key = how + (hashlib.sha256(raw).hexdigest(),)
+        got = self._parsed.get(key)
+        if got is not None:
+            self._parsed.move_to_end(key)
+            self.hits += 1
+            return got
+        self.misses += 1
+        got = self._parsed[key] = parse()
+        while len(self._parsed) > self.max_entries:
+            self._parsed.popitem(last=False)
+        return got
+
+
+#: the memo ``bundled_weather`` uses: one per process
+_PARSED = ParsedWeatherMemo()
+
+
 def bundled_weather(name: str | os.PathLike[str]) -> HourlyWeather:
     """A bundled weather data set by name, or a weather file by path.
 
     Names: ``"kitchener-waterloo-2016-01"``, ``"kitchener-waterloo-2016-07"`` (ECCC, LST
     UTC-05:00) and ``"chicago-ohare-tmy3"`` (NREL TMY3 EPW, UTC-06:00), read from the package
     data with importlib.resources. Anything else is treated as a file path
-    (:func:`load_weather_file`).
+    (:func:`load_weather_file`). A file this process has read before with the same bytes is
+    not parsed again (``ParsedWeatherMemo``).
     """
     key = str(name)
     if key in BUNDLED_WEATHER:
         b = BUNDLED_WEATHER[key]
         node = resources.files("thermalsim").joinpath("data", "weather", b.file)
         if b.fmt == "epw":
-            return load_epw(node)
-        return load_eccc_hourly(node, utc_offset_h=b.utc_offset_h, name=None)
+            return _PARSED.get(("bundled", key), node, lambda: load_epw(node))
+        return _PARSED.get(("bundled", key), node,
+                           lambda: load_eccc_hourly(node, utc_offset_h=b.utc_offset_h, name=None))
     p = Path(key)
     if p.suffix or os.sep in key or "/" in key:
         if not p.exists():
             raise WeatherFileError(key, None, None, "no such weather file (an ECCC hourly CSV or an EPW file)")
         if p.is_dir():
             raise WeatherFileError(key, None, None, "is a folder, not a weather file")
-        return load_weather_file(p)
+        return _PARSED.get(("file", key), p, lambda: load_weather_file(p))
     raise WeatherFileError(key, None, None,
                            f"unknown bundled weather; known: {sorted(BUNDLED_WEATHER)} (or give a file path)")
