@@ -304,15 +304,16 @@ def _fused_encoder(cls: type[Any], plan: "_Plan") -> typing.Callable[[Any], byte
     refuses one: ``encode`` then takes the general path, whose checkers name the field."""
     wire = _WIRE.get(cls) or _wire_layout(cls, plan)
     fields = dataclasses.fields(cls)
-    env: dict[str, Any] = {"_packer": _packer, "PREFIX": wire.prefix, "SKIP": wire.skip}
+    env: dict[str, Any] = {"_packer": _packer, "PREFIX": wire.prefix, "SKIP": wire.skip, "PACKERS": _PACKERS}
     terms = _quick_terms(plan.hints, fields, plan.quick, env)
     loads = "".join(f"    v{i} = msg.{f.name}\n" for i, f in enumerate(fields))
     flat = ", ".join(f"{f.name!r}, v{i}" for i, f in enumerate(fields))
+    # PACKERS.__dict__: the calling thread's attributes of the threading.local (``_packer`` inlined)
     src = ("def encode_fused(msg):\n" + loads
            + "    if not (" + "\n            and ".join(terms or ["True"]) + "):\n        return None\n"
            + ("    msg.check()\n" if plan.has_check else "")
            + "    try:\n"
-           + f"        return PREFIX + _packer().pack([{flat}])[SKIP:]\n"
+           + f"        return PREFIX + (PACKERS.__dict__.get('packer') or _packer()).pack([{flat}])[SKIP:]\n"
            + "    except (OverflowError, TypeError, ValueError):\n        return None\n")
     exec(compile(src, f"<encoder of {cls.SCHEMA_NAME}>", "exec"), env)
     fn: typing.Callable[[Any], bytes | None] = env["encode_fused"]

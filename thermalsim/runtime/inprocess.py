@@ -88,7 +88,7 @@ def run_inprocess(sc: Scenario, out_path: str | Path, *, progress: bool = True,
             for st in steppers:
                 # every stepper, every round: the grant moves on each round a tick completes, so
                 # skipping those with nothing new would save a call only in the rare others
-                if not st.done:
+                if st.next_tick < n:                  # not st.done (every stepper runs n ticks)
                     tick_before, released_before = st.next_tick, st.released
                     for topic, msg in st.advance(grant):
                         # route: validate once (by encoding, where a recorder needs the bytes), keep
