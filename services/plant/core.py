@@ -14,6 +14,8 @@ A BMS adapter in the plant's place declares the same inputs and outputs except
 """
 from __future__ import annotations
 
+import operator
+
 import numpy as np
 
 from thermalsim.physics.plant import (
@@ -107,6 +109,10 @@ class PlantCore(ServiceCore):
         self._rooms_msg = message_builder(RoomStates)
         self._state_msg = message_builder(PlantState)
         self._ahu_msg = message_builder(AhuState)
+        # read per tick: the command's delay and period [ticks] (``command_due``), the model's name
+        self._delay, self._period = sc.command_delay_ticks, sc.decision_period_ticks
+        self._model = sc.plant_model
+        self._heater_duty = operator.attrgetter("heater_duty")
 
     def _initial_state(self) -> tuple[list[float], list[float], list[float]]:
         """Every region at the scenario's initial temperature (``RoomState.uniform``) as lists."""
@@ -133,15 +139,16 @@ class PlantCore(ServiceCore):
                                             t_return_c=return_air_temperature_c(t_un))),
             ("plant/state", self._state_msg(run_id=run_id, tick=tick, sim_time_s=t_s, source=source,
                                             room_ids=self.rooms, t_base_c=tuple(self._t_base),
-                                            delta_k=tuple(self._delta), model=self.sc.plant_model)),
+                                            delta_k=tuple(self._delta), model=self._model)),
         ]
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
         occ_msg = inputs.get("occupancy/actual")
         if occ_msg.room_ids != self.rooms:
             raise ValueError(f"occupancy/actual room_ids {occ_msg.room_ids} do not match the building {self.rooms}")
-        if command_due(self.sc, tick):
-            cmd = inputs.get("control/ahu", lag=self.sc.command_delay_ticks)
+        delay = self._delay
+        if tick >= delay and tick % self._period == delay:          # command_due(self.sc, tick)
+            cmd = inputs.get("control/ahu", lag=delay)
             if cmd.room_ids != self.rooms:
                 raise ValueError(f"control/ahu room_ids {cmd.room_ids} do not match the building {self.rooms}")
             self.command = cmd
@@ -149,7 +156,7 @@ class PlantCore(ServiceCore):
             # the equipment limits, applied once per command (it holds for valid_ticks)
             self.applied = clip_command(self.building, cmd.supply_temp_c, cmd.recirc_fraction,
                                         np.asarray(cmd.room_flow_m3_s, dtype=float))
-        if self.command is None and tick < self.sc.command_delay_ticks:
+        if self.command is None and tick < delay:
             # the first command has not acted yet (plant.command_delay_ticks): the equipment is idle
             self.applied = (IDLE_SUPPLY_TEMP_C, IDLE_RECIRC_FRACTION, np.full(len(self.rooms), IDLE_ROOM_FLOW_M3_S), [])
         elif self.command is None or tick >= self.command_until:
@@ -159,7 +166,8 @@ class PlantCore(ServiceCore):
             self._applied_flows = (flows, tuple(flows.tolist()), "; ".join(clipped))
             self._flow_list = flows.tolist()
         _, flow_values, clip_note = self._applied_flows
-        heater = [inputs.get(t).heater_duty for t in self.spot_topics] if self.spot_topics else self.no_heater
+        heater = list(map(self._heater_duty, inputs.get_each(self.spot_topics))) if self.spot_topics else \
+            self.no_heater
         t_out = inputs.get("weather/actual").t_out_c
         self._t_base, self._delta, self._t_un, p, total_flow = self.kernel.step_values(
             self._t_base, self._delta, self._t_un, supply_temp_c=u, recirc_fraction=r,

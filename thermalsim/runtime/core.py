@@ -76,6 +76,16 @@ class TickInputs:
         except KeyError:
             raise InputError(f"no message on {topic!r} for tick {self.tick - lag}") from None
 
+    def get_each(self, topics: tuple[str, ...]) -> list[Any]:
+        """``[self.get(t) for t in topics]`` (lag 0): one call for several same-tick inputs."""
+        bucket = self._bucket
+        if bucket is not None and self._now.issuperset(topics):
+            try:
+                return list(map(bucket.__getitem__, topics))
+            except KeyError:
+                pass                             # get names what is missing
+        return [self.get(t) for t in topics]
+
     def has(self, topic: str, lag: int = 0) -> bool:
         if (topic, lag) not in self._allowed:
             return False

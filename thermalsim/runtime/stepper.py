@@ -65,6 +65,9 @@ class Stepper:
             self.offer = self._record_offer          # type: ignore[method-assign]  # a recorder keeps all
         #: the grant it last advanced to (a driver's bookkeeping)
         self.granted = -1
+        # what ``advance`` reads on every call, in one attribute (none of it changes)
+        self._fixed = (core, self._by_tick, self._keep, self.records_all, self._schedule, self._period,
+                       self._owns_inbox, self._tick_inputs, self._outputs, self.name, self._steps, self._releases)
 
     @property
     def done(self) -> bool:
@@ -145,13 +148,11 @@ class Stepper:
         out: list[Outbound] = []
         limit = until if until < self.n_ticks else self.n_ticks
         self.fresh = False
-        core, by_tick, keep, records_all = self.core, self._by_tick, self._keep, self.records_all
-        schedule, period, owns, inputs = self._schedule, self._period, self._owns_inbox, self._tick_inputs
-        outputs, name, steps = self._outputs, self.name, self._steps
+        core, by_tick, keep, records_all, schedule, period, owns, inputs, outputs, name, steps, releases = self._fixed
         k = self.next_tick
         while k < limit:
             if not self.released:
-                if self._releases:
+                if releases:
                     released = core.release(k)
                     if released:
                         self._check(released, k)
