@@ -216,3 +216,20 @@ def test_the_steppers_precomputed_schedule_is_the_declarations_readiness_rule(tm
             for k in range(0, 2 * spec.period_ticks + spec.max_lag_ticks + 3):
                 assert st.required(k) == fresh.required_at(k), (name, k)
     assert load_scenario(delayed).command_delay_ticks == 3
+
+
+def test_tick_inputs_get_each_is_get_per_topic_and_names_what_is_missing_or_undeclared():
+    """``TickInputs.get_each`` (one call for several same-tick inputs) returns what ``get`` does
+    per topic, and raises ``get``'s errors: a missing message and an undeclared topic named."""
+    from thermalsim.runtime.core import InputError, TickInputs
+
+    by_tick = {4: {"a": "msg-a", "b": "msg-b"}, 3: {"a": "old-a"}}
+    allowed = frozenset({("a", 0), ("b", 0), ("c", 0), ("a", 1)})
+    inputs = TickInputs(4, by_tick, allowed)
+    assert inputs.get_each(("b", "a")) == [inputs.get("b"), inputs.get("a")] == ["msg-b", "msg-a"]
+    assert inputs.get_each(()) == []
+    with pytest.raises(InputError, match="no message on 'c' for tick 4"):
+        inputs.get_each(("a", "c"))
+    with pytest.raises(InputError, match="'d' .lag 0. is not declared"):
+        inputs.get_each(("a", "d"))
+    assert TickInputs(5, by_tick, allowed).get_each(()) == []
