@@ -347,6 +347,34 @@ def test_solver_round_off_in_a_plan_does_not_abort_the_run(monkeypatch):
     assert encode(cmd)                                                 # valid on the wire
 
 
+def test_committed_paper_results_are_complete_and_match_their_report():
+    """docs/results/paper: every committed season of the paper's campaign is its whole plan (no
+    partial aggregate), its runs finished without failure, fallback or wall-clock guard, and the
+    committed report's tables are what the committed results give."""
+    from thermalsim.campaign.analysis import perfect_prediction_table, robustness_table
+    from thermalsim.campaign.report import load_campaign_results
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "results" / "paper"
+    seasons = sorted(p.parent.name for p in root.glob("*/results.csv"))
+    assert seasons, f"{root}: no committed season"
+    claims = pd.read_csv(root / "report" / "claims.csv")
+    for season in seasons:
+        table, manifest = load_campaign_results(root / season)
+        assert manifest["season"] == season and manifest["name"] == f"paper-{season}"
+        assert len(table) == manifest["n_runs"] and table["key"].is_unique
+        assert (table["shared_from"] == "").sum() == manifest["n_simulated"]
+        assert set(table["date"]) == set(manifest["dates"]) and len(manifest["error_pct"]) == 5
+        assert table["ener_tot_kwh"].notna().all() and (table["ctrl_wallclock_guard_n"] == 0).all()
+        for name, fresh in (("perfect_prediction", perfect_prediction_table(table)),
+                            ("robustness", robustness_table(table))):
+            stored = pd.read_csv(root / "report" / f"{season}_{name}.csv")
+            pd.testing.assert_frame_equal(fresh.reset_index(drop=True), stored, check_dtype=False, rtol=1e-12)
+            in_season = pd.read_csv(root / season / f"{name}.csv")
+            pd.testing.assert_frame_equal(fresh.reset_index(drop=True), in_season, check_dtype=False, rtol=1e-12)
+        assert (claims["season"] == season).any()
+    assert set(claims["verdict"]) <= {"agrees", "partly", "differs", "not tested"}
+
+
 def test_committed_quick_results_match_their_report():
     """docs/results/quick: the committed report's tables are what the committed results give
     (the stored runs' KPIs, collected into results.csv by the sweep)."""
