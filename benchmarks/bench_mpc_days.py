@@ -15,7 +15,9 @@ Columns:
   and MPC together; "MPC CPU s": the controller's decisions alone (sum of the CPU times on the
   diagnostics topic diag/controller), so CPU - MPC CPU is the runtime's share;
 * per decision: median and p95 of the MPC's CPU ms, LPs and simplex iterations per decision
-  (from the command notes);
+  (from the command notes); "skip": final polishes not solved because their answer was known,
+  "cert": trust-region LPs the stopping certificate made unnecessary (both from the diagnostics
+  topic; the command note's "(N certified)" counts the two together);
 * "prev": the previous solver (``--solver legacy``) on the same day with today's inputs
   (benchmarks/data/mpc_days_baseline.json "rows", measured at de96623 with this harness; the
   figures of commit 209d174, before the bundled occupancy got its 20-min hold, are kept there as
@@ -63,6 +65,8 @@ kind = "{ctrl}"
 enabled = {spot}
 """
 NOTE_COUNTS = re.compile(r"(\d+) LP(?: \((\d+) certified\))?(?:, (\d+) simplex it)?")
+#: the split of the LPs not solved, on the diagnostics topic (the note's "(N certified)" counts both kinds)
+DIAG_SKIPPED = re.compile(r"LPs not solved: (\d+) polish skipped, (\d+) certified")
 
 
 def cpu_s() -> float:
@@ -83,17 +87,20 @@ def run_day(season: str, date: str, weather: str, ctrl: str, options: str, tmp: 
     cpu, wall = cpu_s() - c0, time.perf_counter() - w0
     run = load_run(path)
     k = compute_kpis(run)
-    mpc_cpu, mpc_wall, lps, simplex, certified = [], [], [], [], []
+    mpc_cpu, mpc_wall, lps, simplex, certified, skipped = [], [], [], [], [], []
     for m in read_recording(path)[0]:
         if m.topic.endswith("/diag/controller"):
             d = msgpack.unpackb(m.data)
             mpc_cpu.append(d["cpu_ms"])
             mpc_wall.append(d["wall_ms"])
+            split = DIAG_SKIPPED.search(d.get("detail", ""))
+            if split:
+                skipped.append(int(split.group(1)))
+                certified.append(int(split.group(2)))
         elif m.topic.endswith("/control/ahu"):
             hit = NOTE_COUNTS.search(msgpack.unpackb(m.data)["note"])
             if hit:
                 lps.append(int(hit.group(1)))
-                certified.append(int(hit.group(2) or 0))
                 simplex.append(int(hit.group(3) or 0))
     statuses = [s for _, s, _ in run.controller_status]
     return dict(season=season, date=date, controller=ctrl, energy_kwh=k["ener_tot_kwh"], disc_pct=k["disc_pct_pooled"],
@@ -104,6 +111,7 @@ def run_day(season: str, date: str, weather: str, ctrl: str, options: str, tmp: 
                 mpc_cpu_p95_ms=float(np.percentile(mpc_cpu, 95)) if mpc_cpu else float("nan"),
                 lps_per_decision=float(np.mean(lps)) if lps else float("nan"),
                 certified_per_decision=float(np.mean(certified)) if certified else float("nan"),
+                polish_skipped_per_decision=float(np.mean(skipped)) if skipped else float("nan"),
                 simplex_per_decision=float(np.mean(simplex)) if simplex else float("nan"),
                 loadavg=os.getloadavg()[0])
 
@@ -121,7 +129,7 @@ def main() -> None:
     options = "\n".join([f'scp_solver = "{args.solver}"', *filter(None, args.options.split(";"))])
     rows = []
     hdr = (f"{'season':<7}{'date':<11}{'ctrl':<7}{'kWh':>8}{'D%':>6}{'D%tol':>6}{'fb':>3}{'grd':>4}"
-           f"{'CPU s':>7}{'wall s':>7}{'MPC CPU s':>10}{'med ms':>8}{'p95 ms':>8}{'LP/dec':>7}{'cert':>5}{'splx':>6}"
+           f"{'CPU s':>7}{'wall s':>7}{'MPC CPU s':>10}{'med ms':>8}{'p95 ms':>8}{'LP/dec':>7}{'skip':>5}{'cert':>5}{'splx':>6}"
            f" | {'prev kWh':>9}{'dE %':>7}{'prev D%':>8}{'dD pt':>7}{'prev CPU s':>11}{'prev MPC s':>11}{'prev med':>9}")
     print(f"machine load at start: {os.getloadavg()[0]:.1f} (2 cores; shared machine: CPU time is the primary figure)")
     print(hdr)
@@ -137,7 +145,8 @@ def main() -> None:
                 line = (f"{season:<7}{date:<11}{ctrl:<7}{r['energy_kwh']:>8.3f}{r['disc_pct']:>6.2f}{r['disc_tol_pct']:>6.2f}"
                         f"{r['fallbacks']:>3d}{r['guard']:>4d}{r['cpu_s']:>7.2f}{r['wall_s']:>7.2f}{r['mpc_cpu_s']:>10.2f}"
                         f"{r['mpc_cpu_median_ms']:>8.1f}{r['mpc_cpu_p95_ms']:>8.1f}{r['lps_per_decision']:>7.2f}"
-                        f"{r['certified_per_decision']:>5.2f}{r['simplex_per_decision']:>6.0f}")
+                        f"{r['polish_skipped_per_decision']:>5.2f}{r['certified_per_decision']:>5.2f}"
+                        f"{r['simplex_per_decision']:>6.0f}")
                 if b:
                     de = 100.0 * (r["energy_kwh"] - b["energy_kwh"]) / b["energy_kwh"]
                     line += (f" | {b['energy_kwh']:>9.3f}{de:>+7.2f}{b['disc_pct']:>8.2f}{r['disc_pct'] - b['disc_pct']:>+7.2f}"

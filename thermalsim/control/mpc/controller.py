@@ -227,6 +227,7 @@ class MpcController:
                                            block_after_steps=int(opts.get("scp_block_after_steps", 0)),
                                            repair_basis=str(opts.get("lp_repair_start_basis", "heater")),
                                            polish_simplex=str(opts.get("lp_polish_simplex", "auto")),
+                                           alien_start_basis=bool(opts.get("lp_alien_start_basis", True)),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:
             from thermalsim.control.mpc.scp_legacy import ScpOptions as LegacyOptions
@@ -259,7 +260,11 @@ class MpcController:
             self.last_diagnostic_detail = f"solver exception {type(exc).__name__}"
             return self._fallback(obs, pb, f"{type(exc).__name__}: {exc}")
         guard = res.status in (WALLCLOCK_GUARD_STATUS, "time-budget")
-        self.last_diagnostic_detail = (f"{self.solver_kind} solver: {res.status}, HiGHS {res.highs_s * 1e3:.1f} ms"
+        skipped = ""
+        if self.solver_kind == "lp":
+            certified = int(getattr(res, "lps_certified", 0))
+            skipped = f", LPs not solved: {res.lps_skipped - certified} polish skipped, {certified} certified"
+        self.last_diagnostic_detail = (f"{self.solver_kind} solver: {res.status}, HiGHS {res.highs_s * 1e3:.1f} ms{skipped}"
                                        + (" (wall-clock guard fired)" if guard else ""))
         if not (guard or res.status in ("ok", "max-iter", "lp-limit")):
             return self._fallback(obs, pb, res.status)
@@ -271,6 +276,9 @@ class MpcController:
     def _solve_note(self, res: Any) -> str:
         """Deterministic summary of a solve: counts only (the timings go to the diagnostics topic)."""
         if self.solver_kind == "lp":
+            # "(N certified)" counts every LP not solved because its answer was known (certified trust-region
+            # LPs and skipped final polishes alike; the wording is kept so that recordings stay comparable):
+            # the split is on the diagnostics topic (last_diagnostic_detail)
             note = (f"scp {res.iterations} it, {res.lp_solves} LP ({res.lps_skipped} certified), "
                     f"{res.simplex_iterations} simplex it")
         else:
@@ -309,14 +317,20 @@ class MpcController:
 
 
 def _first_slack(pb: MpcProblem, res: Any) -> float:
-    """Largest comfort slack [K] of the plan, excluding the initial state (not controllable)."""
+    """Largest comfort slack [K] of the plan, excluding the initial state (not controllable).
+
+    The comfort bounds are the solve's own (``ScpResult.static``, the same numbers as
+    ``pb.comfort_bounds_at``) when it has them; the heater part is 0 without heater use."""
     ev = res.evaluation
     t_oc = ev.t_c + ev.delta_k
     w = ev.fan_effect_pmv
     worst = 0.0
-    ds = pb.heater_offset_k(res.plan.heater_duty) if pb.occupant_heat_comfort == "robust" else 0.0 * t_oc
+    duty = np.asarray(res.plan.heater_duty, float)
+    robust_heater = pb.occupant_heat_comfort == "robust" and bool(np.any(duty != 0.0))
+    ds = pb.heater_offset_k(duty) if robust_heater else 0.0 * t_oc
+    sd = getattr(res, "static", None)
     for e in (0, 1):
-        lo, hi = pb.comfort_bounds_at(e)
+        lo, hi = (sd.comfort_lo[e], sd.comfort_hi) if sd is not None else pb.comfort_bounds_at(e)
         y = t_oc[:, e:pb.horizon + e] - w / P1
         with np.errstate(invalid="ignore"):
             viol = np.maximum(np.maximum(lo - (y - ds[:, e:pb.horizon + e]), y - hi), 0.0)

@@ -93,9 +93,72 @@ def delta_map(occupied: ArrayLike, p: RoomModelParams, *, n_sub: int, tau_s: flo
     return bc(b_n), bc(l_s), bc(l_c)
 
 
+@dataclass(frozen=True)
+class FlowFreeTerms:
+    """The parts of ``interval_map`` that do not depend on the flow, for one decision's outdoor
+    temperatures, occupancy and parameters (``flow_free_terms``): the substep weights, the
+    flow-free drive and the Delta map. Read-only arrays, shapes as in ``interval_map``."""
+
+    shape: tuple[int, ...]
+    single_region: bool
+    wts: np.ndarray                 # (..., N, 2) or (..., N, 6): weights of the substep sums
+    da: np.ndarray                  # da/dv [per m^3/s]
+    c_u: np.ndarray                 # tau rho sigma / C [K per (degC m^3/s)]
+    e_lin: np.ndarray               # tau / C (alpha_ex T_ex + Q_air O) [K]
+    kappa: np.ndarray | None        # tau alpha_in / C (two-region only)
+    d_occ: np.ndarray | None
+    d_per_s: np.ndarray | None
+    b_n: np.ndarray | None
+    l_s: np.ndarray | None
+    l_c: np.ndarray | None
+
+
+def _read_only(*arrays: np.ndarray) -> None:
+    for a in arrays:
+        a.setflags(write=False)
+
+
+def flow_free_terms(t_out_c: ArrayLike, occupied: ArrayLike, p: RoomModelParams, *, n_sub: int, tau_s: float,
+                    single_region: bool = False, shape: tuple[int, ...]) -> FlowFreeTerms:
+    """The flow-free parts of ``interval_map`` at ``shape`` (that of its broadcast inputs): computed
+    once per decision and reused by every iterate (the same arithmetic as ``interval_map`` without
+    them, so the map is bit-for-bit the same)."""
+    t_ex = np.asarray(t_out_c, dtype=float)
+    o = np.asarray(occupied, dtype=float)
+    n = int(n_sub)
+    m = np.arange(n, dtype=float)                     # substep index 0..N-1
+    da = np.broadcast_to(-tau_s * p.rho_sigma / p.c_room, shape)
+
+    def lowered(w: np.ndarray) -> np.ndarray:         # weights of the derivative (interval_map docstring)
+        out = np.zeros_like(w)
+        out[..., :-1] = (m[1:] * w[..., 1:])
+        return out
+    ones = np.ones(n)
+    q_air = p.q_ap + (p.q_oc if single_region else 0.0)
+    e_lin = np.broadcast_to(tau_s / p.c_room * (p.alpha_ex * t_ex + q_air * o), shape)   # e without the v u part
+    c_u = np.asarray(tau_s * p.rho_sigma / p.c_room)
+    if single_region:
+        wts = np.stack([ones, lowered(ones)], axis=-1)                 # (N, 2)
+        _read_only(wts)
+        return FlowFreeTerms(shape, True, wts, da, c_u, e_lin, None, None, None, None, None, None)
+    b = np.broadcast_to(1.0 - tau_s * p.alpha_in / p.c_oc, shape)[..., :1, None]   # (..., 1, 1): flow-free
+    bm = b ** m                                   # b^m, (..., 1, N)
+    geo = (1.0 - bm) / (1.0 - b)                  # sum_{i<m} b^i
+    # sums over m of a^(N-1-m) x_m = sums over i of a^i x_(N-1-i): reverse the v-free factor instead
+    bm_rev, geo_rev = bm[..., 0, ::-1], geo[..., 0, ::-1]
+    ones_b = np.broadcast_to(ones, bm_rev.shape)
+    wts = np.stack([ones_b, bm_rev, geo_rev, lowered(ones_b), lowered(bm_rev), lowered(geo_rev)], axis=-1)  # (..., N, 6)
+    kappa = np.broadcast_to(tau_s * p.alpha_in / p.c_room, shape)
+    d_occ = np.broadcast_to(tau_s / p.c_oc * p.q_oc * o, shape)   # d without the heater part
+    d_per_s = np.broadcast_to(tau_s / p.c_oc * p.q_he, shape)     # d per unit heater duty
+    b_n, l_s, l_c = delta_map(o, p, n_sub=n, tau_s=tau_s, shape=shape)
+    _read_only(wts, b_n, l_s, l_c)
+    return FlowFreeTerms(shape, False, wts, da, c_u, e_lin, kappa, d_occ, d_per_s, b_n, l_s, l_c)
+
+
 def interval_map(
     room_flow_m3_s: ArrayLike, t_out_c: ArrayLike, occupied: ArrayLike, p: RoomModelParams, *,
-    n_sub: int, tau_s: float, single_region: bool = False,
+    n_sub: int, tau_s: float, single_region: bool = False, flow_free: FlowFreeTerms | None = None,
 ) -> IntervalMap:
     """Exact composition of ``n_sub`` forward-Euler steps of length ``tau_s`` [s] (module docstring).
 
@@ -106,6 +169,8 @@ def interval_map(
     occupied : predicted occupancy per room and interval [0/1]
     p : per-room parameters with arrays of shape (n_rooms, 1) so that they broadcast over H
     single_region : use paper Eq. 1 (no occupied region, no SPOT heater) instead of Eqs. 4-7
+    flow_free : ``flow_free_terms`` of these outdoor temperatures, occupancy and parameters, if
+        already computed (one decision's iterates share them); the result does not depend on it
 
     The sums over the substeps m = 0..N-1 are written with the powers a^0..a^(N-1), built by a
     cumulative product (one multiplication per power instead of a ``pow`` call). Every sum is a
@@ -114,61 +179,50 @@ def interval_map(
     form (1 - a^N)/(1 - a) is used: a and b may coincide for some flow.
     """
     v = np.asarray(room_flow_m3_s, dtype=float)
-    t_ex = np.asarray(t_out_c, dtype=float)
-    o = np.asarray(occupied, dtype=float)
     n = int(n_sub)
-    shape = np.broadcast(v, t_ex, o, p.c_room).shape
-    m = np.arange(n, dtype=float)                     # substep index 0..N-1
+    if flow_free is None:
+        t_ex = np.asarray(t_out_c, dtype=float)
+        o = np.asarray(occupied, dtype=float)
+        shape = np.broadcast(v, t_ex, o, p.c_room).shape
+        ff = flow_free_terms(t_ex, o, p, n_sub=n, tau_s=tau_s, single_region=single_region, shape=shape)
+    else:
+        ff = flow_free
+        shape = ff.shape
+        if ff.single_region != single_region or np.broadcast(v, np.empty(shape)).shape != shape:
+            raise ValueError("interval_map: flow_free terms of another structure")
     a = np.broadcast_to(1.0 - tau_s * (p.rho_sigma * v + p.alpha_ex) / p.c_room, shape)
-    da = np.broadcast_to(-tau_s * p.rho_sigma / p.c_room, shape)
+    da = ff.da
     pw = np.empty(shape + (n,))                       # a^m, m = 0..N-1
     pw[..., 0] = 1.0
     if n > 1:
         pw[..., 1:] = a[..., None]
         np.cumprod(pw[..., 1:], axis=-1, out=pw[..., 1:])
-    # weights w_i of sum_i a^i w_i; a derivative sum_i i a^(i-1) w_i is sum_i a^i (i+1) w_(i+1)
-    def lowered(w: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(w)
-        out[..., :-1] = (m[1:] * w[..., 1:])
-        return out
-    ones = np.ones(n)
+    sums = pw @ ff.wts
     if single_region:
-        wts = np.stack([ones, lowered(ones)], axis=-1)                 # (N, 2)
-        sums = pw @ wts
         s_a, d_s_a = sums[..., 0], sums[..., 1] * da
     else:
-        b = np.broadcast_to(1.0 - tau_s * p.alpha_in / p.c_oc, shape)[..., :1, None]   # (..., 1, 1): flow-free
-        bm = b ** m                                   # b^m, (..., 1, N)
-        geo = (1.0 - bm) / (1.0 - b)                  # sum_{i<m} b^i
-        # sums over m of a^(N-1-m) x_m = sums over i of a^i x_(N-1-i): reverse the v-free factor instead
-        bm_rev, geo_rev = bm[..., 0, ::-1], geo[..., 0, ::-1]
-        ones_b = np.broadcast_to(ones, bm_rev.shape)
-        wts = np.stack([ones_b, bm_rev, geo_rev, lowered(ones_b), lowered(bm_rev), lowered(geo_rev)], axis=-1)  # (..., N, 6)
-        sums = pw @ wts
         s_a, d_s_a = sums[..., 0], sums[..., 3] * da
     phi = pw[..., -1] * a
     d_phi = n * pw[..., -1] * da
-    q_air = p.q_ap + (p.q_oc if single_region else 0.0)
-    e_lin = np.broadcast_to(tau_s / p.c_room * (p.alpha_ex * t_ex + q_air * o), shape)   # e without the v u part
-    g_u = s_a * (tau_s * p.rho_sigma / p.c_room) * v
-    d_g_u = (tau_s * p.rho_sigma / p.c_room) * (s_a + v * d_s_a)
+    e_lin = ff.e_lin
+    g_u = s_a * ff.c_u * v
+    d_g_u = ff.c_u * (s_a + v * d_s_a)
     if single_region:
         zeros = np.zeros(shape)
         return IntervalMap(phi=phi, psi=zeros, g_u=np.broadcast_to(g_u, shape).copy(), g_s=zeros.copy(),
                            c=s_a * e_lin, d_phi=d_phi, d_psi=zeros.copy(), d_g_u=np.broadcast_to(d_g_u, shape).copy(),
                            d_g_s=zeros.copy(), d_c=d_s_a * e_lin, b_n=zeros.copy(), l_s=zeros.copy(), l_c=zeros.copy())
-    kappa = np.broadcast_to(tau_s * p.alpha_in / p.c_room, shape)
+    kappa = ff.kappa
+    assert kappa is not None and ff.d_occ is not None and ff.d_per_s is not None   # two-region terms
+    assert ff.b_n is not None and ff.l_s is not None and ff.l_c is not None
     psi = kappa * sums[..., 1]
     d_psi = kappa * sums[..., 4] * da
     g_d = kappa * sums[..., 2]                        # multiplies d
     d_g_d = kappa * sums[..., 5] * da
-    d_occ = np.broadcast_to(tau_s / p.c_oc * p.q_oc * o, shape)   # d without the heater part
-    d_per_s = np.broadcast_to(tau_s / p.c_oc * p.q_he, shape)     # d per unit heater duty
-    b_n, l_s, l_c = delta_map(o, p, n_sub=n, tau_s=tau_s, shape=shape)
     return IntervalMap(
-        phi=phi, psi=psi, g_u=g_u, g_s=g_d * d_per_s, c=s_a * e_lin + g_d * d_occ,
-        d_phi=d_phi, d_psi=d_psi, d_g_u=d_g_u, d_g_s=d_g_d * d_per_s, d_c=d_s_a * e_lin + d_g_d * d_occ,
-        b_n=b_n, l_s=l_s, l_c=l_c,
+        phi=phi, psi=psi, g_u=g_u, g_s=g_d * ff.d_per_s, c=s_a * e_lin + g_d * ff.d_occ,
+        d_phi=d_phi, d_psi=d_psi, d_g_u=d_g_u, d_g_s=d_g_d * ff.d_per_s, d_c=d_s_a * e_lin + d_g_d * ff.d_occ,
+        b_n=ff.b_n, l_s=ff.l_s, l_c=ff.l_c,
     )
 
 

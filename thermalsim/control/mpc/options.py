@@ -38,6 +38,8 @@ MPC_OPTIONS: dict[str, str] = {
     "lp_repair_start_basis": "solver 'lp': make the shifted start basis of a decision's first LPs structurally sound "
                              "(one basic variable per row, fixed columns nonbasic, no empty rows) before HiGHS: "
                              "'heater' (when the SPOT heater is in the LP), 'always' or 'off' ['heater']",
+    "lp_alien_start_basis": "solver 'lp': pass every start basis built from status codes to HiGHS as alien (factorised "
+                            "and completed in setBasis), not only those without one basic variable per row [false]",
     "lp_polish_simplex": "solver 'lp': simplex of the fixed-flow LP, 'auto' (primal with the SPOT heater in the LP and "
                          "an unrepaired start basis, else dual), 'dual' or 'primal' ['auto']",
 }
@@ -70,7 +72,8 @@ def mpc_option_error(name: str, value: object) -> str | None:
             return f"must be {'an integer' if kind is int else 'a number'}, got {value!r}"
         if value < smallest:  # type: ignore[operator]   # a number: checked just above
             return f"must be >= {smallest}, got {value!r}"
-    if name in ("spot_only_occupied", "scp_polish_first", "scp_skip_feasible_polish", "scp_stop_on_reject") \
+    if name in ("spot_only_occupied", "scp_polish_first", "scp_skip_feasible_polish", "scp_stop_on_reject",
+                "lp_alien_start_basis") \
             and not isinstance(value, bool):
         return f"must be true or false, got {value!r}"
     if name == "model_params" and not isinstance(value, dict):

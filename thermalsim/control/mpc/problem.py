@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from thermalsim.control.mpc.dynamics import IntervalMap, RoomModelParams, delta_map, linear_recurrence, simulate
+from thermalsim.control.mpc.dynamics import (FlowFreeTerms, IntervalMap, RoomModelParams, delta_map, flow_free_terms,
+                                             linear_recurrence, simulate)
 from thermalsim.physics.comfort import FAN_MAX_EFFECT_PMV, P1
 
 SCHEMA_VERSION = 1
@@ -352,19 +353,51 @@ class StaticData:
     zone_occupied: np.ndarray        # (n_zones, H)
     delta_free_k: np.ndarray         # (n_rooms, H+1) Delta without heater (measured Delta_0 + occupant heat)
     q_he_kw: np.ndarray              # (n_rooms,)
+    flow_free: FlowFreeTerms | None = None   # the flow-free parts of the composed map (dynamics.interval_map)
 
 
 def static_data(problem: MpcProblem) -> StaticData:
-    """Everything ``evaluate`` and the solvers need that no decision changes."""
-    c_lo, c_hi = problem.channel_bounds()
-    s_ub, w_ub = problem.spot_bounds()
-    (lo0, hi0), (lo1, _) = problem.comfort_bounds_at(0), problem.comfort_bounds_at(1)
+    """Everything ``evaluate`` and the solvers need that no decision changes.
+
+    The same arithmetic as the ``MpcProblem`` methods it replaces (``comfort_bounds_at``,
+    ``delta_free_k``, ``channel_bounds`` ...), with the occupancy array, the parameters and the
+    flow-free Delta map formed once instead of once per method (one decision called them 9 times)."""
+    occ = problem.occ()
+    params = problem.params()
+    n, h = problem.n_rooms, problem.horizon
+    zocc = np.zeros((len(problem.zone_channels), h))
+    for z, chans in enumerate(problem.zone_channels):
+        rooms = [r for c in chans for r in problem.channel_rooms[c]]
+        zocc[z] = occ[rooms].max(axis=0)
+    c_lo, c_hi = np.zeros((problem.n_channels, h)), np.zeros((problem.n_channels, h))
+    for z, chans in enumerate(problem.zone_channels):
+        for c in chans:
+            c_hi[c] = problem.zone_max_flow_m3_s[z]
+            if len(chans) == 1:
+                c_lo[c] = problem.zone_min_flow_occupied_m3_s[z] * zocc[z]
+    allowed = occ if problem.spot_only_occupied else np.ones((n, h))
+    s_ub = allowed * (1.0 if (problem.heater_available and not problem.single_region) else 0.0)
+    w_ub = allowed * (FAN_MAX_EFFECT_PMV if problem.fan_available else 0.0)
+    occupied = occ > 0
+    band_lo = np.asarray(problem.t_low_c, dtype=float)[:, None] + problem.comfort_margin_k
+    band_hi = np.asarray(problem.t_high_c, dtype=float)[:, None] - problem.comfort_margin_k
+    lo = np.where(occupied, band_lo, -np.inf) * np.ones((1, h))
+    hi = np.where(occupied, band_hi, np.inf) * np.ones((1, h))
+    b_n, _, l_c = delta_map(occ, params, n_sub=problem.n_sub, tau_s=problem.tau_s, shape=(n, h))
+    if problem.occupant_heat_comfort == "robust":
+        offset = problem._delta_response(b_n, l_c, 0.0)           # occupant_offset_k
+        lo0, lo1 = lo + offset[:, 0:h], lo + offset[:, 1:h + 1]
+    else:
+        lo0, lo1 = lo, lo
+    t_out = np.asarray(problem.t_out_c, dtype=float)
     return StaticData(
-        occ=problem.occ(), t_out_c=np.asarray(problem.t_out_c, dtype=float), params=problem.params(),
+        occ=occ, t_out_c=t_out, params=params,
         room_channel=problem.room_channel(), room_share=problem.room_share(), flow_lo=c_lo, flow_hi=c_hi,
-        heater_ub=s_ub, fan_ub=w_ub, comfort_lo=(lo0, lo1), comfort_hi=hi0, new_block=problem.new_block(),
-        zone_occupied=problem.zone_occupied(), delta_free_k=problem.delta_free_k(),
+        heater_ub=s_ub, fan_ub=w_ub, comfort_lo=(lo0, lo1), comfort_hi=hi, new_block=problem.new_block(),
+        zone_occupied=zocc, delta_free_k=problem._delta_response(b_n, l_c, np.asarray(problem.delta0_k, float)),
         q_he_kw=np.asarray(problem.room_params["q_he"], dtype=float),
+        flow_free=flow_free_terms(t_out[None, :], occ, params, n_sub=problem.n_sub, tau_s=problem.tau_s,
+                                  single_region=problem.single_region, shape=(n, h)),
     )
 
 

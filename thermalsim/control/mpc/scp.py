@@ -109,6 +109,10 @@ class ScpOptions:
     # decision on the benchmark days, the same energy to the printed digits; docs/mpc.md §3, §5.5),
     # "always", "off"
     repair_basis: str = "heater"
+    # pass every start basis built from status codes as alien (HiGHS factorises it in setBasis); false: only
+    # those without exactly one basic variable per row (the same plans on the 12 benchmark days, ~8 % less
+    # MPC CPU; docs/mpc.md §3, §8)
+    alien_start_basis: bool = True
 
 
 @dataclass
@@ -122,12 +126,17 @@ class ScpResult:
     wall_s: float
     cpu_s: float
     highs_s: float
-    lps_skipped: int = 0               # LPs not solved because their answer was known
+    lps_skipped: int = 0               # LPs not solved because their answer was known (both kinds below)
+    #: of those, trust-region LPs the stopping certificate made unnecessary; the rest are final polishes skipped
+    #: because the last point already was that LP's answer or the stop showed it could gain < the tolerance
+    lps_certified: int = 0
     highs_run_cpu_s: float = 0.0       # CPU time inside HiGHS's run() alone (diagnostics: the rest is Python)
     history: list[float] = field(default_factory=list)
     #: the basis of the last LP of each kind ("polish", "tr") as status codes of (columns, rows),
     #: the warm start of the next decision's first LP of that kind (``solve(..., previous_lp=...)``)
     lp_points: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    #: the decision's static data (comfort bounds, forecasts as arrays), for the controller's slack report
+    static: StaticData | None = None
 
     @property
     def qp_solves(self) -> int:        # name of the previous solver's field (benchmarks compare both)
@@ -262,6 +271,7 @@ class ScpSolver:
         self._blocks_of: StaticData | None = None        # the decision whose move blocks are in _blocks
         self._blocks: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 0), bool), np.zeros((0, 0), bool))
         self.slack_basis_retries = 0      # LPs re-solved from the slack basis after numerical trouble (diagnostics)
+        self.alien_bases = 0              # start bases passed to HiGHS as alien (diagnostics)
 
     def _new_highs(self) -> highspy.Highs:
         hs = highspy.Highs()
@@ -288,7 +298,7 @@ class ScpSolver:
         if interval is None:
             v_room = v[sd.room_channel] * sd.room_share[:, None]
             interval = interval_map(v_room, sd.t_out_c[None, :], sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,
-                                    single_region=pb.single_region)
+                                    single_region=pb.single_region, flow_free=sd.flow_free)
         mp = interval
         u = np.asarray(u, float)
         s = np.asarray(s, float)
@@ -522,14 +532,24 @@ class ScpSolver:
         return res, row_keep, col_keep
 
     def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
-        """An alien start basis from status codes (``_status``); HiGHS completes and repairs it
-        (a basis read off a point has the wrong number of basic variables where it is degenerate)."""
+        """A start basis from status codes (``_status``, a shifted or repaired basis).
+
+        A basis without exactly one basic variable per row (a basis read off a point where it is
+        degenerate, most shifted ones) is passed as *alien*: HiGHS's setBasis then factorises its
+        basic columns (accommodateAlienBasis), completes it with slacks and drops dependent columns.
+        A basis with the right count is passed as it is (docs/mpc.md §3, "start bases"): for a
+        nonsingular one the alien treatment returns the same statuses (HiGHS marks it ``was_alien``,
+        which only its log reads), so only that factorisation (~0.5 ms of a 2-ms LP) is saved; a
+        singular one is repaired by HiGHS's INVERT instead. On the 12 benchmark days every plan,
+        count and carried basis is the same with and without it (docs/mpc.md §8)."""
         b = highspy.HighsBasis()
         lut = self._status_lut
         b.col_status = lut[col_status].tolist()
         b.row_status = lut[row_status].tolist()
         b.valid = True
-        b.alien = True
+        n_basic = int(np.count_nonzero(col_status == 1) + np.count_nonzero(row_status == 1))
+        b.alien = self.opt.alien_start_basis or n_basic != row_status.size
+        self.alien_bases += int(b.alien)
         return b
 
     def _certificate(self, pb: MpcProblem, sd: StaticData, it: Iterate, lp: LpSolution, radius: float) -> float | None:
@@ -560,7 +580,7 @@ class ScpSolver:
         sd = static_data(pb)
         it = self._start(pb, sd, warm)
         history = [it.merit]
-        n_lp = n_simplex = n_skipped = 0
+        n_lp = n_simplex = n_skipped = n_certified = 0
         highs_s = 0.0
         self._run_cpu = 0.0
         bases: dict[str, bool] = {}                  # LP kinds solved in this solve (their instance holds the basis)
@@ -673,6 +693,7 @@ class ScpSolver:
                 if cert is not None and cert <= tol():
                     status = "ok"
                     n_skipped += 1
+                    n_certified += 1
                     k_it -= 1
                     break
             stop = guard()
@@ -753,9 +774,9 @@ class ScpSolver:
                       for kind, (res, lp) in last_lp.items()}
         return ScpResult(plan=plan, evaluation=it.ev, status=status, iterations=max(k_it, 0), lp_solves=n_lp,
                          simplex_iterations=n_simplex, wall_s=time.perf_counter() - t_start,
-                         cpu_s=time.process_time() - c_start, highs_s=highs_s, lps_skipped=n_skipped, history=history,
+                         cpu_s=time.process_time() - c_start, highs_s=highs_s, lps_skipped=n_skipped, lps_certified=n_certified, history=history,
                          highs_run_cpu_s=self._run_cpu,
-                         lp_points=points)
+                         lp_points=points, static=sd)
 
     def _read(self, res: LpSolution) -> dict[str, np.ndarray]:
         c = self.layout.cols
