@@ -5,6 +5,7 @@ Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-
                                        [--compare-commit REV | --no-compare] [--max-instances N]
                                        [--rooms 5 20 50] [--scaling-instances 10]
                                        [--scp NAME=VALUE ...]
+                                       [--loop-days 2016-01-15,2016-07-15 | --no-loop]
 
 * Instances: each DIR holds recorded decisions (problem + the warm start the controller used,
   the previous plan shifted, in meta["warm_plan"]); default: the 40 recorded instances of
@@ -28,6 +29,13 @@ Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-
   (same machine, same run, its own process), column "r2".
 * Scaling: the first --scaling-instances instances tiled to 5, 20, 50 rooms (zones of 5
   equal-split rooms), each solved from its own tiled warm start.
+* In-loop decisions (``--loop-days``, NS and SA): every decision of those closed-loop days,
+  recorded from a real in-process run of this tree (``mpc_harness/make_instances.py``), solved
+  again IN SEQUENCE as the controller solves them: each warm-started from the previous decision's
+  plan shifted and from its LP bases (``mpc_harness/replay_day.py``). These are the decisions a
+  run makes; the instance set above is solved COLD (no previous basis), so its medians are those
+  of isolated, mostly hard decisions. Both are printed, labelled. The earlier commit solves the
+  same day's decisions in sequence too (``solve_instances.py --in-loop``).
 """
 from __future__ import annotations
 
@@ -99,9 +107,10 @@ class EarlierCommit:
         archive = subprocess.run(["git", "-C", str(REPO), "archive", rev], check=True, capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", self._tmp.name], input=archive, check=True)
 
-    def solve(self, files: list[Path], rooms: int = 0) -> dict[str, dict]:
+    def solve(self, files: list[Path], rooms: int = 0, in_loop: bool = False) -> dict[str, dict]:
         env = dict(os.environ, PYTHONPATH=self._tmp.name)
-        cmd = [sys.executable, str(WORKER), *map(str, files)] + (["--rooms", str(rooms)] if rooms else [])
+        cmd = ([sys.executable, str(WORKER), *map(str, files)] + (["--rooms", str(rooms)] if rooms else [])
+               + (["--in-loop"] if in_loop else []))
         out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
         rows = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
         return {r["file"]: r for r in rows}
@@ -155,7 +164,7 @@ def run_set(files: list[Path], previous: bool, dompc: bool, earlier: EarlierComm
                 line += f" {t.cpu * 1e3:8.1f} {rd.objective:9.3f}" + ("" if rd.success else " (not converged)")
         rows.append(row)
         print(line, flush=True)
-    print(f"\n{len(rows)} decisions; solver build (once per structure): new {new_pool.build_s:.2f} s"
+    print(f"\n{len(rows)} cold instances (each solved alone, no previous decision's basis); solver build (once per structure): new {new_pool.build_s:.2f} s"
           + (f", previous {old_pool.build_s:.2f} s" if previous else "") + (f", do-mpc {dm_pool.build_s:.1f} s" if dompc else ""))
     print(f"  new (LP solver):     CPU {stats([r['cpu'] for r in rows])} | wall {stats([r['wall'] for r in rows])}"
           f" | LPs {np.mean([r['lps'] for r in rows]):5.2f}/decision, simplex it {np.mean([r['simplex'] for r in rows]):6.0f}/decision")
@@ -182,6 +191,46 @@ def run_set(files: list[Path], previous: bool, dompc: bool, earlier: EarlierComm
         print(f"  do-mpc / new: median CPU {np.median([r['dm_cpu'] for r in dm]) / np.median([r['cpu'] for r in dm]):.0f}x; "
               f"objective new within +-1 % of do-mpc on {int(np.sum(np.abs(dj) <= 0.01))}/{len(dm)}, better by > 1 % on "
               f"{int(np.sum(dj < -0.01))}, worse by > 1 % on {int(np.sum(dj > 0.01))}")
+
+
+def run_loop_days(dates: list[str], controllers: list[str], earlier: EarlierCommit | None) -> None:
+    """Closed-loop decisions in sequence (module docstring): per day and controller, and all together."""
+    from mpc_harness.make_instances import record_day
+    from mpc_harness.replay_day import load_day, replay
+
+    from bench_mpc_days import DAYS
+    print("\n== in-loop decisions: every decision of the closed-loop days, solved in sequence with the previous "
+          "decision's plan and LP bases carried (what a run does; the instances above are solved cold)")
+    every: dict[str, list[dict]] = {"new": [], "earlier": []}
+    with tempfile.TemporaryDirectory(prefix="thermalsim-loop-") as tmp:
+        for season, date, weather in DAYS:
+            if date not in dates:
+                continue
+            for ctrl in controllers:
+                folder = Path(tmp) / f"{date}-{ctrl}"
+                folder.mkdir()
+                record_day(season, date, weather, ctrl, "", folder, 1)
+                rows = replay(load_day(folder), NEW_OPTIONS)
+                every["new"] += rows
+                line = (f"  {date} {ctrl}: new CPU {stats([r['cpu_ms'] / 1e3 for r in rows])}"
+                        f" | LPs {np.mean([r['lps'] for r in rows]):5.2f}, simplex it {np.mean([r['simplex'] for r in rows]):6.1f}"
+                        f" per decision ({len(rows)} decisions)")
+                if earlier is not None:
+                    e = list(earlier.solve(sorted(folder.glob("*.json")), in_loop=True).values())
+                    every["earlier"] += e
+                    dj = np.array([(r["objective"] - x["J"]) / max(abs(x["J"]), 1e-3) for r, x in zip(rows, e)])
+                    line += (f"\n  {'':{len(date) + len(ctrl) + 1}}  {earlier.rev}: CPU {stats([x['cpu'] for x in e])}"
+                             f" | LPs {np.mean([x['lps'] for x in e]):5.2f}, simplex it "
+                             f"{np.mean([x['simplex'] for x in e]):6.1f}; objective new vs {earlier.rev}: median "
+                             f"{100 * np.median(dj):+.4f} %, worst {100 * dj.max():+.4f} %")
+                print(line, flush=True)
+    new = every["new"]
+    print(f"  all in-loop decisions ({len(new)}): new CPU {stats([r['cpu_ms'] / 1e3 for r in new])} | LPs "
+          f"{np.mean([r['lps'] for r in new]):5.2f}, simplex it {np.mean([r['simplex'] for r in new]):6.1f} per decision")
+    if every["earlier"]:
+        e = every["earlier"]
+        print(f"  all in-loop decisions ({len(e)}): {earlier.rev if earlier else ''} CPU {stats([x['cpu'] for x in e])} | LPs "
+              f"{np.mean([x['lps'] for x in e]):5.2f}, simplex it {np.mean([x['simplex'] for x in e]):6.1f} per decision")
 
 
 def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int, earlier: EarlierCommit | None) -> None:
@@ -238,6 +287,10 @@ def main() -> None:
     ap.add_argument("--max-instances", type=int, default=0, help="0 = all")
     ap.add_argument("--rooms", type=int, nargs="*", default=[5, 20, 50])
     ap.add_argument("--scaling-instances", type=int, default=10)
+    ap.add_argument("--loop-days", default="2016-01-15,2016-07-15",
+                    help="closed-loop days whose decisions are solved in sequence (comma-separated; bench_mpc_days.py's days)")
+    ap.add_argument("--loop-controllers", default="mpc-ns,mpc-sa")
+    ap.add_argument("--no-loop", action="store_true", help="no in-loop decisions")
     ap.add_argument("--scp", nargs="*", default=[], metavar="NAME=VALUE",
                     help="ScpOptions fields of the new solver (Python literals), e.g. stop_on_reject=True")
     args = ap.parse_args()
@@ -264,6 +317,8 @@ def main() -> None:
         print(f"\n== {d}: {len(group)} instances")
         run_set(group, previous=not args.no_previous, dompc=not args.no_dompc, earlier=earlier)
         files += group
+    if not args.no_loop:
+        run_loop_days(args.loop_days.split(","), args.loop_controllers.split(","), earlier)
     if args.rooms:
         run_scaling(files, args.rooms, previous=not args.no_previous, count=args.scaling_instances, earlier=earlier)
 
