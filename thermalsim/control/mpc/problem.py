@@ -411,11 +411,11 @@ def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = Non
     sd = static if static is not None else static_data(problem)
     n, h = problem.n_rooms, problem.horizon
     f = np.asarray(plan.flow_m3_s, dtype=float)
-    v_room = f[sd.room_channel] * sd.room_share[:, None]
     u = np.asarray(plan.supply_temp_c, dtype=float)
     s = np.asarray(plan.heater_duty, dtype=float)
     t_out = sd.t_out_c
     if states is None:
+        v_room = f[sd.room_channel] * sd.room_share[:, None]
         t, d = simulate(np.asarray(problem.t0_c, float), np.asarray(problem.delta0_k, float), v_room, u, s, t_out,
                         sd.occ, sd.params, n_sub=problem.n_sub, tau_s=problem.tau_s,
                         single_region=problem.single_region, interval=interval)
@@ -441,14 +441,16 @@ def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = Non
     robust = problem.occupant_heat_comfort == "robust"
     ds = problem.heater_offset_k(s) if (robust and np.any(s != 0.0)) else None
     cs_sum, cs_max = 0.0, 0.0
+    w_k = w / P1
     with np.errstate(invalid="ignore"):
         for e in (0, 1):
-            y = t_oc[:, e:h + e] - w / P1
+            y = t_oc[:, e:h + e] - w_k
             y_lo = y if ds is None else y - ds[:, e:h + e]
             low = np.maximum(sd.comfort_lo[e] - y_lo, 0.0)
             high = np.maximum(y - hi, 0.0)
             for viol in (low, high):
-                viol = np.nan_to_num(viol, nan=0.0, posinf=0.0)
+                # a violation is >= 0 or NaN (np.maximum propagates NaN); NaN and +inf count 0
+                viol = np.where(viol < np.inf, viol, 0.0)
                 cs_sum += float(viol.sum())
                 cs_max = max(cs_max, float(viol.max()) if viol.size else 0.0)
     lim = np.maximum.reduce([problem.room_temp_min_c - t[:, 1:], t[:, 1:] - problem.room_temp_max_c,
