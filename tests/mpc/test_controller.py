@@ -45,6 +45,11 @@ def test_mpc_run_holds_u_within_the_hour_and_keeps_timings_out_of_the_command(ma
     us = [c["supply_temp_c"] for c in cmds]
     assert us[0:6] == [us[0]] * 6 and us[6:12] == [us[6]] * 6   # u changes only on the hour (paper §3.3)
     assert all(d["cpu_ms"] > 0.0 and d["wall_ms"] > 0.0 and d["detail"].startswith("mpc-ns decision") for d in diags)
+    # the LPs not solved, split on the diagnostics topic; the note's "(N certified)" counts both kinds
+    for c, d in zip(cmds, diags):
+        split = re.search(r"LPs not solved: (\d+) polish skipped, (\d+) certified", d["detail"])
+        assert split, d["detail"]
+        assert int(split.group(1)) + int(split.group(2)) == int(re.search(r"\((\d+) certified\)", c["note"]).group(1))
 
 
 def test_wall_clock_safety_net_is_recorded_in_the_status_and_flagged_in_the_metrics(make_scenario, tmp_path) -> None:
