@@ -134,23 +134,24 @@ class MpcProblem:
         nb[0] = self.u_hold_c is None
         return nb
 
-    def zone_occupied(self) -> np.ndarray:
-        """(n_zones, H) 1 if any room of the zone is predicted occupied."""
-        occ = self.occ()
+    def zone_occupied(self, occ: np.ndarray | None = None) -> np.ndarray:
+        """(n_zones, H) 1 if any room of the zone is predicted occupied (``occ``: ``self.occ()`` if formed)."""
+        occ = self.occ() if occ is None else occ
         out = np.zeros((len(self.zone_channels), self.horizon))
         for z, chans in enumerate(self.zone_channels):
             rooms = [r for c in chans for r in self.channel_rooms[c]]
             out[z] = occ[rooms].max(axis=0)
         return out
 
-    def channel_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(n_channels, H) lower/upper flow bounds of each channel [m^3/s].
+    def channel_bounds(self, zocc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(n_channels, H) lower/upper flow bounds of each channel [m^3/s] (``zocc``: ``zone_occupied()``
+        if formed).
 
         A single-channel zone carries the zone's occupied minimum on its channel; zones with
         several channels get it as a row constraint (``zone_rows``)."""
         lo = np.zeros((self.n_channels, self.horizon))
         hi = np.zeros((self.n_channels, self.horizon))
-        zocc = self.zone_occupied()
+        zocc = self.zone_occupied() if zocc is None else zocc
         for z, chans in enumerate(self.zone_channels):
             for c in chans:
                 hi[c] = self.zone_max_flow_m3_s[z]
@@ -158,16 +159,17 @@ class MpcProblem:
                     lo[c] = self.zone_min_flow_occupied_m3_s[z] * zocc[z]
         return lo, hi
 
-    def spot_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def spot_bounds(self, occ: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(n_rooms, H) upper bounds of heater duty [-] and fan effect w [PMV]."""
-        allowed = self.occ() if self.spot_only_occupied else np.ones((self.n_rooms, self.horizon))
+        occ = self.occ() if occ is None else occ
+        allowed = occ if self.spot_only_occupied else np.ones((self.n_rooms, self.horizon))
         s_ub = allowed * (1.0 if (self.heater_available and not self.single_region) else 0.0)
         w_ub = allowed * (FAN_MAX_EFFECT_PMV if self.fan_available else 0.0)
         return s_ub, w_ub
 
-    def comfort_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def comfort_bounds(self, occ: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(n_rooms, H) band on T_oc - w/P1 for interval k (both grid points); +-inf if unoccupied."""
-        occ = self.occ() > 0
+        occ = (self.occ() if occ is None else occ) > 0
         lo = np.asarray(self.t_low_c, dtype=float)[:, None] + self.comfort_margin_k
         hi = np.asarray(self.t_high_c, dtype=float)[:, None] - self.comfort_margin_k
         return (np.where(occ, lo, -np.inf) * np.ones((1, self.horizon)),
@@ -359,30 +361,17 @@ class StaticData:
 def static_data(problem: MpcProblem) -> StaticData:
     """Everything ``evaluate`` and the solvers need that no decision changes.
 
-    The same arithmetic as the ``MpcProblem`` methods it replaces (``comfort_bounds_at``,
-    ``delta_free_k``, ``channel_bounds`` ...), with the occupancy array, the parameters and the
-    flow-free Delta map formed once instead of once per method (one decision called them 9 times)."""
+    The ``MpcProblem`` methods' own arithmetic (``channel_bounds``, ``spot_bounds``,
+    ``comfort_bounds_at``, ``delta_free_k`` ...), with the occupancy array, the parameters and the
+    flow-free Delta map formed once and passed to them (called on their own, they form them once
+    per call: 9 times per decision)."""
     occ = problem.occ()
     params = problem.params()
     n, h = problem.n_rooms, problem.horizon
-    zocc = np.zeros((len(problem.zone_channels), h))
-    for z, chans in enumerate(problem.zone_channels):
-        rooms = [r for c in chans for r in problem.channel_rooms[c]]
-        zocc[z] = occ[rooms].max(axis=0)
-    c_lo, c_hi = np.zeros((problem.n_channels, h)), np.zeros((problem.n_channels, h))
-    for z, chans in enumerate(problem.zone_channels):
-        for c in chans:
-            c_hi[c] = problem.zone_max_flow_m3_s[z]
-            if len(chans) == 1:
-                c_lo[c] = problem.zone_min_flow_occupied_m3_s[z] * zocc[z]
-    allowed = occ if problem.spot_only_occupied else np.ones((n, h))
-    s_ub = allowed * (1.0 if (problem.heater_available and not problem.single_region) else 0.0)
-    w_ub = allowed * (FAN_MAX_EFFECT_PMV if problem.fan_available else 0.0)
-    occupied = occ > 0
-    band_lo = np.asarray(problem.t_low_c, dtype=float)[:, None] + problem.comfort_margin_k
-    band_hi = np.asarray(problem.t_high_c, dtype=float)[:, None] - problem.comfort_margin_k
-    lo = np.where(occupied, band_lo, -np.inf) * np.ones((1, h))
-    hi = np.where(occupied, band_hi, np.inf) * np.ones((1, h))
+    zocc = problem.zone_occupied(occ)
+    c_lo, c_hi = problem.channel_bounds(zocc)
+    s_ub, w_ub = problem.spot_bounds(occ)
+    lo, hi = problem.comfort_bounds(occ)
     b_n, _, l_c = delta_map(occ, params, n_sub=problem.n_sub, tau_s=problem.tau_s, shape=(n, h))
     if problem.occupant_heat_comfort == "robust":
         offset = problem._delta_response(b_n, l_c, 0.0)           # occupant_offset_k
