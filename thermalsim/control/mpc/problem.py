@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from thermalsim.control.mpc.dynamics import IntervalMap, RoomModelParams, delta_map, linear_recurrence, simulate
+from thermalsim.control.mpc.dynamics import (FlowFreeTerms, IntervalMap, RoomModelParams, delta_map, flow_free_terms,
+                                             linear_recurrence, simulate)
 from thermalsim.physics.comfort import FAN_MAX_EFFECT_PMV, P1
 
 SCHEMA_VERSION = 1
@@ -133,23 +134,24 @@ class MpcProblem:
         nb[0] = self.u_hold_c is None
         return nb
 
-    def zone_occupied(self) -> np.ndarray:
-        """(n_zones, H) 1 if any room of the zone is predicted occupied."""
-        occ = self.occ()
+    def zone_occupied(self, occ: np.ndarray | None = None) -> np.ndarray:
+        """(n_zones, H) 1 if any room of the zone is predicted occupied (``occ``: ``self.occ()`` if formed)."""
+        occ = self.occ() if occ is None else occ
         out = np.zeros((len(self.zone_channels), self.horizon))
         for z, chans in enumerate(self.zone_channels):
             rooms = [r for c in chans for r in self.channel_rooms[c]]
             out[z] = occ[rooms].max(axis=0)
         return out
 
-    def channel_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(n_channels, H) lower/upper flow bounds of each channel [m^3/s].
+    def channel_bounds(self, zocc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(n_channels, H) lower/upper flow bounds of each channel [m^3/s] (``zocc``: ``zone_occupied()``
+        if formed).
 
         A single-channel zone carries the zone's occupied minimum on its channel; zones with
         several channels get it as a row constraint (``zone_rows``)."""
         lo = np.zeros((self.n_channels, self.horizon))
         hi = np.zeros((self.n_channels, self.horizon))
-        zocc = self.zone_occupied()
+        zocc = self.zone_occupied() if zocc is None else zocc
         for z, chans in enumerate(self.zone_channels):
             for c in chans:
                 hi[c] = self.zone_max_flow_m3_s[z]
@@ -157,16 +159,17 @@ class MpcProblem:
                     lo[c] = self.zone_min_flow_occupied_m3_s[z] * zocc[z]
         return lo, hi
 
-    def spot_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def spot_bounds(self, occ: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(n_rooms, H) upper bounds of heater duty [-] and fan effect w [PMV]."""
-        allowed = self.occ() if self.spot_only_occupied else np.ones((self.n_rooms, self.horizon))
+        occ = self.occ() if occ is None else occ
+        allowed = occ if self.spot_only_occupied else np.ones((self.n_rooms, self.horizon))
         s_ub = allowed * (1.0 if (self.heater_available and not self.single_region) else 0.0)
         w_ub = allowed * (FAN_MAX_EFFECT_PMV if self.fan_available else 0.0)
         return s_ub, w_ub
 
-    def comfort_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def comfort_bounds(self, occ: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(n_rooms, H) band on T_oc - w/P1 for interval k (both grid points); +-inf if unoccupied."""
-        occ = self.occ() > 0
+        occ = (self.occ() if occ is None else occ) > 0
         lo = np.asarray(self.t_low_c, dtype=float)[:, None] + self.comfort_margin_k
         hi = np.asarray(self.t_high_c, dtype=float)[:, None] - self.comfort_margin_k
         return (np.where(occ, lo, -np.inf) * np.ones((1, self.horizon)),
@@ -352,19 +355,38 @@ class StaticData:
     zone_occupied: np.ndarray        # (n_zones, H)
     delta_free_k: np.ndarray         # (n_rooms, H+1) Delta without heater (measured Delta_0 + occupant heat)
     q_he_kw: np.ndarray              # (n_rooms,)
+    flow_free: FlowFreeTerms | None = None   # the flow-free parts of the composed map (dynamics.interval_map)
 
 
 def static_data(problem: MpcProblem) -> StaticData:
-    """Everything ``evaluate`` and the solvers need that no decision changes."""
-    c_lo, c_hi = problem.channel_bounds()
-    s_ub, w_ub = problem.spot_bounds()
-    (lo0, hi0), (lo1, _) = problem.comfort_bounds_at(0), problem.comfort_bounds_at(1)
+    """Everything ``evaluate`` and the solvers need that no decision changes.
+
+    The ``MpcProblem`` methods' own arithmetic (``channel_bounds``, ``spot_bounds``,
+    ``comfort_bounds_at``, ``delta_free_k`` ...), with the occupancy array, the parameters and the
+    flow-free Delta map formed once and passed to them (called on their own, they form them once
+    per call: 9 times per decision)."""
+    occ = problem.occ()
+    params = problem.params()
+    n, h = problem.n_rooms, problem.horizon
+    zocc = problem.zone_occupied(occ)
+    c_lo, c_hi = problem.channel_bounds(zocc)
+    s_ub, w_ub = problem.spot_bounds(occ)
+    lo, hi = problem.comfort_bounds(occ)
+    b_n, _, l_c = delta_map(occ, params, n_sub=problem.n_sub, tau_s=problem.tau_s, shape=(n, h))
+    if problem.occupant_heat_comfort == "robust":
+        offset = problem._delta_response(b_n, l_c, 0.0)           # occupant_offset_k
+        lo0, lo1 = lo + offset[:, 0:h], lo + offset[:, 1:h + 1]
+    else:
+        lo0, lo1 = lo, lo
+    t_out = np.asarray(problem.t_out_c, dtype=float)
     return StaticData(
-        occ=problem.occ(), t_out_c=np.asarray(problem.t_out_c, dtype=float), params=problem.params(),
+        occ=occ, t_out_c=t_out, params=params,
         room_channel=problem.room_channel(), room_share=problem.room_share(), flow_lo=c_lo, flow_hi=c_hi,
-        heater_ub=s_ub, fan_ub=w_ub, comfort_lo=(lo0, lo1), comfort_hi=hi0, new_block=problem.new_block(),
-        zone_occupied=problem.zone_occupied(), delta_free_k=problem.delta_free_k(),
+        heater_ub=s_ub, fan_ub=w_ub, comfort_lo=(lo0, lo1), comfort_hi=hi, new_block=problem.new_block(),
+        zone_occupied=zocc, delta_free_k=problem._delta_response(b_n, l_c, np.asarray(problem.delta0_k, float)),
         q_he_kw=np.asarray(problem.room_params["q_he"], dtype=float),
+        flow_free=flow_free_terms(t_out[None, :], occ, params, n_sub=problem.n_sub, tau_s=problem.tau_s,
+                                  single_region=problem.single_region, shape=(n, h)),
     )
 
 
@@ -378,11 +400,11 @@ def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = Non
     sd = static if static is not None else static_data(problem)
     n, h = problem.n_rooms, problem.horizon
     f = np.asarray(plan.flow_m3_s, dtype=float)
-    v_room = f[sd.room_channel] * sd.room_share[:, None]
     u = np.asarray(plan.supply_temp_c, dtype=float)
     s = np.asarray(plan.heater_duty, dtype=float)
     t_out = sd.t_out_c
     if states is None:
+        v_room = f[sd.room_channel] * sd.room_share[:, None]
         t, d = simulate(np.asarray(problem.t0_c, float), np.asarray(problem.delta0_k, float), v_room, u, s, t_out,
                         sd.occ, sd.params, n_sub=problem.n_sub, tau_s=problem.tau_s,
                         single_region=problem.single_region, interval=interval)
@@ -408,14 +430,16 @@ def evaluate(problem: MpcProblem, plan: Plan, *, static: StaticData | None = Non
     robust = problem.occupant_heat_comfort == "robust"
     ds = problem.heater_offset_k(s) if (robust and np.any(s != 0.0)) else None
     cs_sum, cs_max = 0.0, 0.0
+    w_k = w / P1
     with np.errstate(invalid="ignore"):
         for e in (0, 1):
-            y = t_oc[:, e:h + e] - w / P1
+            y = t_oc[:, e:h + e] - w_k
             y_lo = y if ds is None else y - ds[:, e:h + e]
             low = np.maximum(sd.comfort_lo[e] - y_lo, 0.0)
             high = np.maximum(y - hi, 0.0)
             for viol in (low, high):
-                viol = np.nan_to_num(viol, nan=0.0, posinf=0.0)
+                # a violation is >= 0 or NaN (np.maximum propagates NaN); NaN and +inf count 0
+                viol = np.where(viol < np.inf, viol, 0.0)
                 cs_sum += float(viol.sum())
                 cs_max = max(cs_max, float(viol.max()) if viol.size else 0.0)
     lim = np.maximum.reduce([problem.room_temp_min_c - t[:, 1:], t[:, 1:] - problem.room_temp_max_c,
