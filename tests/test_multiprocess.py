@@ -155,7 +155,9 @@ def test_malformed_messages_are_rejected_and_the_run_continues(make_scenario, tm
     reported, and change nothing; a put on a key nobody owns never arrives."""
     from rogue import open_rogue, stolen_credential
 
-    path = make_scenario("garbage", hours=2.0, controller="reactive")
+    # 12 h (1,440 ticks): long enough that the run is still going when the rogues, opened under
+    # load, put their messages (with 2 h a loaded run ended first and the controller never saw them)
+    path = make_scenario("garbage", hours=12.0, controller="reactive")
     sc = load_scenario(path)
     clean = run_inprocess(sc, tmp_path / "clean" / "run.mcap", progress=False)
     port = free_tcp_port()
