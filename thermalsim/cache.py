@@ -8,10 +8,55 @@ and clears it.
 from __future__ import annotations
 
 import os
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Generic, TypeVar
 
-__all__ = ["cache_dir", "CacheEntry", "cache_entries", "clear_cache", "format_bytes"]
+__all__ = ["cache_dir", "CacheEntry", "cache_entries", "clear_cache", "format_bytes", "ProcessMemo"]
+
+V = TypeVar("V")
+
+
+class ProcessMemo(Generic[V]):
+    """Immutable values this process has built, reused by later runs under the same key.
+
+    The in-memory counterpart of the on-disk cache: a campaign worker runs thousands of
+    scenarios that share their inputs. The caller's key must hold everything the value depends
+    on (e.g. a file's digest); the value must be immutable, so reusing it cannot change a
+    result. At most ``max_entries`` are kept, the least recently used dropped first; ``hits``
+    and ``misses`` count lookups.
+    """
+
+    def __init__(self, max_entries: int):
+        if max_entries < 1:
+            raise ValueError("max_entries must be >= 1")
+        self.max_entries = max_entries
+        self._values: OrderedDict[Hashable, V] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
+
+    def __len__(self) -> int:
+        return len(self._values)
+
+    def clear(self) -> None:
+        """Forget every value (the next lookup builds again)."""
+        self._values.clear()
+
+    def get_or_build(self, key: Hashable, build: Callable[[], V]) -> V:
+        """The value kept under ``key``, or ``build()``'s, kept if it returns (an exception
+        keeps nothing, so a bad input raises again next time)."""
+        got = self._values.get(key)
+        if got is not None:
+            self._values.move_to_end(key)
+            self.hits += 1
+            return got
+        self.misses += 1
+        got = self._values[key] = build()
+        while len(self._values) > self.max_entries:
+            self._values.popitem(last=False)
+        return got
 
 
 def cache_dir() -> Path:

@@ -25,13 +25,13 @@ import dataclasses
 import hashlib
 import math
 import os
-from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
+from thermalsim.cache import ProcessMemo
 from thermalsim.occupancy.datasets import data_path, load_generic_csv
 from thermalsim.occupancy.injection import (
     PAPER_ERROR_LEVELS_PCT,
@@ -227,7 +227,7 @@ def pool_key(sc: Scenario) -> tuple[object, ...]:
     return fields + (("source_sha256", _source_digest(sc)),)
 
 
-class PoolMemo:
+class PoolMemo(ProcessMemo["ScenarioPool"]):
     """Pools built by this process, reused by later runs with the same :func:`pool_key`.
 
     A campaign worker runs many scenarios that differ only in error level, pattern, strategy
@@ -239,29 +239,12 @@ class PoolMemo:
     """
 
     def __init__(self, max_entries: int = 4):
-        self.max_entries = max_entries
-        self._pools: OrderedDict[tuple[object, ...], ScenarioPool] = OrderedDict()
-        self.hits = 0
-        self.misses = 0
-
-    def clear(self) -> None:
-        """Forget every pool (the next run builds its own again)."""
-        self._pools.clear()
+        super().__init__(max_entries)
 
     def get(self, sc: Scenario, build: Callable[[], ScenarioPool], extra: tuple[object, ...] = ()) -> ScenarioPool:
         """The pool of ``pool_key(sc) + extra`` (``extra``: e.g. the error-matrix cache folder
         the build writes to), built with ``build`` if this process has none."""
-        key = pool_key(sc) + extra
-        pool = self._pools.get(key)
-        if pool is not None:
-            self._pools.move_to_end(key)
-            self.hits += 1
-            return pool
-        self.misses += 1
-        pool = self._pools[key] = build()
-        while len(self._pools) > self.max_entries:
-            self._pools.popitem(last=False)
-        return pool
+        return self.get_or_build(pool_key(sc) + extra, build)
 
 
 #: the memo the occupancy service uses: one per process (a campaign worker, a service process)

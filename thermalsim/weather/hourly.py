@@ -31,13 +31,14 @@ import datetime as dt
 import hashlib
 import math
 import os
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Union
 
 import numpy as np
+
+from thermalsim.cache import ProcessMemo
 
 if TYPE_CHECKING:  # pragma: no cover
     from importlib.resources.abc import Traversable
@@ -515,7 +516,7 @@ def load_weather_file(path: str | os.PathLike[str]) -> HourlyWeather:
                            "LOCATION,...) or an ECCC hourly CSV (\"Station Name\" ... \"Date/Time\")")
 
 
-class ParsedWeatherMemo:
+class ParsedWeatherMemo(ProcessMemo["HourlyWeather"]):
     """Weather files this process has read, reused by later runs (a campaign worker reads the
     same file for thousands of runs; parsing it is most of the weather service's start-up).
 
@@ -527,30 +528,14 @@ class ParsedWeatherMemo:
     """
 
     def __init__(self, max_entries: int = 8):
-        self.max_entries = max_entries
-        self._parsed: OrderedDict[tuple[object, ...], HourlyWeather] = OrderedDict()
-        self.hits = 0
-        self.misses = 0
-
-    def clear(self) -> None:
-        self._parsed.clear()
+        super().__init__(max_entries)
 
     def get(self, how: tuple[object, ...], source: WeatherSource, parse: Callable[[], HourlyWeather]) -> HourlyWeather:
         try:
             raw, _ = _read_bytes(source)
         except WeatherFileError:
             return parse()                   # the reader names the file it cannot read
-        key = how + (hashlib.sha256(raw).hexdigest(),)
-        got = self._parsed.get(key)
-        if got is not None:
-            self._parsed.move_to_end(key)
-            self.hits += 1
-            return got
-        self.misses += 1
-        got = self._parsed[key] = parse()
-        while len(self._parsed) > self.max_entries:
-            self._parsed.popitem(last=False)
-        return got
+        return self.get_or_build(how + (hashlib.sha256(raw).hexdigest(),), parse)
 
 
 #: the memo ``bundled_weather`` uses: one per process
