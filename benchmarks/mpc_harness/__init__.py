@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from thermalsim.control.mpc.problem import MpcProblem, Plan
+from thermalsim.control.mpc.problem import MpcProblem, Plan, StaticData, static_data
+from thermalsim.control.mpc.scp import ScpOptions, ScpSolver
 
 REPO = Path(__file__).resolve().parents[2]
 INSTANCE_DIR = REPO / "tests" / "mpc" / "instances"
@@ -40,6 +41,19 @@ def load_instance(name_or_path: str | Path) -> tuple[MpcProblem, Plan | None]:
         p = INSTANCE_DIR / f"{name_or_path}.json"
     pb = MpcProblem.load(p)
     return pb, warm_plan_of(pb)
+
+
+def started_solver(name_or_path: str | Path, comfort_mode: str | None = None,
+                   options: ScpOptions | None = None) -> tuple[MpcProblem, ScpSolver, StaticData, Plan]:
+    """A recorded instance with an SCP solver at its start point: (problem, solver, static data,
+    start iterate) - what the LP-level tests linearise and assemble from. ``comfort_mode``
+    overrides the instance's ``occupant_heat_comfort``."""
+    pb, warm = load_instance(name_or_path)
+    if comfort_mode:
+        pb.occupant_heat_comfort = comfort_mode
+    solver = ScpSolver(pb) if options is None else ScpSolver(pb, options)
+    sd = static_data(pb)
+    return pb, solver, sd, solver._start(pb, sd, warm)
 
 
 def tiled(pb: MpcProblem, n_rooms: int) -> MpcProblem:

@@ -10,7 +10,7 @@ import highspy
 import numpy as np
 import pytest
 
-from mpc_harness import load_instance
+from mpc_harness import load_instance, started_solver
 from thermalsim.control.mpc.controller import shift_plan
 from thermalsim.control.mpc.lp import LpLayout
 from thermalsim.control.mpc.problem import MpcProblem, static_data
@@ -18,12 +18,7 @@ from thermalsim.control.mpc.scp import ScpOptions, ScpSolver
 
 
 def _lp_of(name: str, mode: str | None, radius: float | None = 0.125):
-    pb, warm = load_instance(name)
-    if mode:
-        pb.occupant_heat_comfort = mode
-    solver = ScpSolver(pb)
-    sd = static_data(pb)
-    it = solver._start(pb, sd, warm)
+    pb, solver, sd, it = started_solver(name, mode)
     return pb, solver, solver.layout.assemble(solver.numbers(pb, sd, it, radius))
 
 

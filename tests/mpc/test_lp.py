@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 from scipy.sparse import csc_matrix
 
-from mpc_harness import load_instance
+from mpc_harness import load_instance, started_solver
 from thermalsim.control.mpc.lp import LpLayout
-from thermalsim.control.mpc.problem import static_data
 from thermalsim.control.mpc.pyomo_model import PyomoLp
 from thermalsim.control.mpc.scp import ScpSolver, primal_point
 
@@ -27,12 +26,7 @@ def _matrix(lp, lay) -> csc_matrix:
 
 @pytest.mark.parametrize("name,mode", CASES)
 def test_direct_assembly_equals_the_declared_pyomo_lp(name: str, mode: str | None) -> None:
-    pb, warm = load_instance(name)
-    if mode:
-        pb.occupant_heat_comfort = mode
-    solver = ScpSolver(pb)
-    sd = static_data(pb)
-    it = solver._start(pb, sd, warm)
+    pb, solver, sd, it = started_solver(name, mode)
     pyomo = PyomoLp(pb, solver.layout)
     for radius in (None, 0.125):                      # the fixed-flow LP and a trust-region LP
         x = solver.numbers(pb, sd, it, radius)
@@ -49,12 +43,7 @@ def test_lp_objective_at_the_iterate_is_the_true_objective(name: str, mode: str 
     """At V = V̄ the LP is exact: its objective at the iterate's own point (states, coil power, slacks at
     the violations) is problem.evaluate's merit, so merged rows and their slack weights count exactly
     what the per-interval, per-limit penalties count."""
-    pb, warm = load_instance(name)
-    if mode:
-        pb.occupant_heat_comfort = mode
-    solver = ScpSolver(pb)
-    sd = static_data(pb)
-    it = solver._start(pb, sd, warm)
+    pb, solver, sd, it = started_solver(name, mode)
     x = solver.numbers(pb, sd, it, None)
     lp = solver.layout.assemble(x)
     col, act = primal_point(solver.layout, it, x, lp, sd.delta_free_k)
@@ -100,10 +89,7 @@ def test_rows_by_need_give_the_full_lp_optimum(name: str, margin: float) -> None
     point; the result is the optimum of the full LP, also when the solution violates a row that was
     left out (margin 0.01 K: the rows it crosses are added and the LP solved again)."""
     from thermalsim.control.mpc.scp import ScpOptions, structural_point
-    pb, warm = load_instance(name)
-    solver = ScpSolver(pb, ScpOptions(lp_row_margin_k=margin))
-    sd = static_data(pb)
-    it = solver._start(pb, sd, warm)
+    pb, solver, sd, it = started_solver(name, options=ScpOptions(lp_row_margin_k=margin))
     lay = solver.layout
     regrown = 0
     for radius in (None, 0.125, 0.5):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.sparse import csc_matrix
 
-from mpc_harness import load_instance
+from mpc_harness import load_instance, started_solver
 from thermalsim.control.mpc.problem import static_data
 from thermalsim.control.mpc.pyomo_model import PyomoLp
 from thermalsim.control.mpc.scp import ScpOptions, ScpSolver, block_mean, move_blocks
@@ -50,13 +50,8 @@ def test_move_blocks_hold_within_the_clock_hour_and_end_where_a_bound_changes() 
 @pytest.mark.parametrize("name,mode", [("winter-ns-1200-midday", None), ("winter-sa-0900-morning", "robust"),
                                        ("summer-sa-1200-midday", None)])
 def test_move_blocking_lp_equals_the_declared_pyomo_lp(name: str, mode: str | None) -> None:
-    pb, warm = load_instance(name)
-    if mode:
-        pb.occupant_heat_comfort = mode
-    solver = ScpSolver(pb, ScpOptions(block_after_steps=12))
+    pb, solver, sd, it = started_solver(name, mode, ScpOptions(block_after_steps=12))
     assert "vhold" in solver.layout.rows
-    sd = static_data(pb)
-    it = solver._start(pb, sd, warm)
     pyomo = PyomoLp(pb, solver.layout)
     for radius in (None, 0.125):
         x = solver.numbers(pb, sd, it, radius)
