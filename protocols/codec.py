@@ -233,11 +233,11 @@ def _quick_terms(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ..
                  env: dict[str, Any]) -> list[str]:
     """The quick test of each field as a Python expression on ``v0``, ``v1``, ... (the field
     values in definition order), its constants put in ``env``: the scalar tests inlined, a
-    tuple of floats in one helper call, anything else through its per-field test."""
+    tuple of scalars through its test unrolled for its length (``_ByLength``), anything else
+    (tuples of tuples) through its per-field test."""
     # a comparison with a finite bound is False for NaN, and ``x < inf`` False for inf: an
     # open side is bounded by an infinity, so every float test is one chained comparison
-    env.update({"_floats_in_range": _floats_in_range, "tuple": tuple, "isfinite": math.isfinite, "INF": math.inf,
-                "ONLY_INT": _ONLY[int], "ONLY_STR": _ONLY[str], "ONLY_FLOAT": _ONLY[float]})
+    env.update({"tuple": tuple, "INF": math.inf})
     terms: list[str] = []
     for i, f in enumerate(fields):
         tp = hints[f.name]
@@ -262,24 +262,75 @@ def _quick_terms(hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ..
             terms.append(f"(type({v}) is str and {v} in ch{i})")
         elif tp is bool:
             terms.append(f"type({v}) is bool")
-        elif inner is float:
-            # ``_floats_in_range(v, tuple, lo, hi)`` inlined: a finite sum means no NaN or infinity
-            env[f"lo{i}"], env[f"hi{i}"] = lo, hi
-            bounds = "".join([f" and lo{i} <= min({v})" if lo is not None else "",
-                              f" and max({v}) <= hi{i}" if hi is not None else ""])
-            terms.append(f"(type({v}) is tuple and (not {v} or (ONLY_FLOAT.issuperset(map(type, {v})) "
-                         f"and isfinite(sum({v})){bounds})))")
-        elif inner is int:
-            assert lo is not None and hi is not None
-            env[f"lo{i}"], env[f"hi{i}"] = int(lo), int(hi)
-            terms.append(f"(type({v}) is tuple and (not {v} or (ONLY_INT.issuperset(map(type, {v})) "
-                         f"and lo{i} <= min({v}) and max({v}) <= hi{i})))")
-        elif inner is str and "choices" not in meta:
-            terms.append(f"(type({v}) is tuple and ONLY_STR.issuperset(map(type, {v})))")
+        elif inner in (float, int, str):
+            # a tuple of scalars: the test unrolled for its length (``_ByLength``), looked up by it
+            env[f"u{i}"] = _tuple_tests(inner, meta)
+            terms.append(f"(type({v}) is tuple and u{i}[len({v})]({v}))")
         else:
             env[f"q{i}"] = per_field[i]
             terms.append(f"q{i}({v})")
     return terms
+
+
+#: tuples up to this length get an unrolled test (``_ByLength``); longer ones the one-pass test
+MAX_UNROLLED = 16
+
+
+class _ByLength(dict[int, Quick]):
+    """The quick test of a tuple of scalars of one kind and bounds, by the tuple's length: for
+    a length up to ``MAX_UNROLLED`` a generated function that unpacks the tuple and tests each
+    element in one chained comparison (``lo <= x <= hi``: False for NaN; an open side is an
+    infinity, so inf is refused as the finite-sum test refuses it) - accepting exactly what
+    the one-pass test ``_elements_quick`` accepts (test_codec_encode_quick.py holds the two
+    equal for every length), without its four passes (``map(type)``, sum, min, max) over the
+    tuple. Lengths are built on first use (a run's tuples have a handful of lengths)."""
+
+    def __init__(self, inner: type, meta: dict[str, Any]):
+        super().__init__()
+        self.inner = inner
+        self.meta = meta
+        self.general: Quick = _elements_quick(inner, meta, tuple) or (lambda v: False)
+
+    def __missing__(self, n: int) -> Quick:
+        if n > MAX_UNROLLED:
+            return self.general                     # not kept: one entry per short length only
+        inner, meta = self.inner, self.meta
+        env: dict[str, Any] = {"INF": math.inf}
+        if inner is str:
+            if "choices" in meta:
+                env["CH"] = frozenset(meta["choices"])
+                term = "(type({x}) is str and {x} in CH)"
+            else:
+                term = "type({x}) is str"
+        else:
+            bounded = _bounded(meta, inner)
+            lo, hi = bounded.get("minimum"), bounded.get("maximum")
+            env["LO"] = -math.inf if lo is None else (int(lo) if inner is int else lo)
+            env["HI"] = math.inf if hi is None else (int(hi) if inner is int else hi)
+            low = "-INF <" if lo is None else "LO <="
+            high = "< INF" if hi is None else "<= HI"
+            term = f"(type({{x}}) is {inner.__name__} and {low} {{x}} {high})"
+        names = [f"a{j}" for j in range(n)]
+        src = ("def test(v):\n" + (f"    {', '.join(names)}, = v\n" if n else "")
+               + "    return (" + ("\n            and ".join(term.format(x=x) for x in names) or "True") + ")\n")
+        exec(compile(src, f"<quick test of {n} x {inner.__name__}>", "exec"), env)
+        test: Quick = env["test"]
+        self[n] = test
+        return test
+
+
+_TUPLE_TESTS: dict[tuple[Any, ...], _ByLength] = {}   # a cache: one per (kind, bounds, choices)
+
+
+def _tuple_tests(inner: type, meta: dict[str, Any]) -> _ByLength:
+    """The ``_ByLength`` tests of tuples of ``inner`` under a field's bounds and choices,
+    shared by every field with the same ones."""
+    choices = meta.get("choices")
+    key = (inner, meta.get("minimum"), meta.get("maximum"), None if choices is None else tuple(choices))
+    tests = _TUPLE_TESTS.get(key)
+    if tests is None:
+        tests = _TUPLE_TESTS[key] = _ByLength(inner, meta)
+    return tests
 
 
 def _class_quick(schema: str, hints: dict[str, Any], fields: tuple[dataclasses.Field[Any], ...],

@@ -162,3 +162,30 @@ def test_a_message_builder_builds_what_the_constructor_builds(schema: str) -> No
             got.tick = 0                         # type: ignore[misc]
     with pytest.raises(TypeError):
         build(**{**values, "not_a_field": 1})
+
+
+@pytest.mark.parametrize("inner, meta", [
+    (float, {"minimum": -50.0, "maximum": 80.0}), (float, {"minimum": 0.0}), (float, {"maximum": 1.0}), (float, {}),
+    (int, {"minimum": 0, "maximum": 1}), (int, {}), (str, {}), (str, {"choices": ("off", "fan", "heater")}),
+])
+def test_the_unrolled_tuple_tests_accept_exactly_what_the_one_pass_test_does(inner: type, meta: dict[str, Any]) -> None:
+    """``_ByLength``: per length (0 to past the unrolled ones), a valid tuple and the tuple with
+    each position in turn replaced by each bad value - the same verdict as ``_elements_quick``."""
+    from thermalsim.protocols.codec import MAX_UNROLLED, _elements_quick, _tuple_tests
+
+    tests = _tuple_tests(inner, meta)
+    one_pass = _elements_quick(inner, meta, tuple)
+    assert one_pass is not None
+    good = {float: 0.5, int: 1, str: "fan"}[inner]
+    bad_values = [math.nan, math.inf, -math.inf, -1e9, 1e9, -50.0 - 1e-9, 80.0 + 1e-9, 1.0 + 1e-9, -1e-300, 0, 1, 2, -1,
+                  True, 2**70, "x", "off", "heater", None, np.float64(0.5), np.int64(1), (0.5,)]
+    n_refused = 0
+    for n in range(MAX_UNROLLED + 4):
+        valid = (good,) * n
+        assert tests[n](valid) and one_pass(valid)
+        for pos in range(n):
+            for bad in bad_values:
+                v = valid[:pos] + (bad,) + valid[pos + 1:]
+                assert tests[n](v) == one_pass(v), (n, pos, bad)
+                n_refused += not one_pass(v)
+    assert n_refused > 100
