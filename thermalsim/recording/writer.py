@@ -197,14 +197,16 @@ class McapRecorder:
                 self._write(prefix + topic, msg_type, payload, sim_time_s)
             return
         pack = _MESSAGE_HEADER.pack
-        counts = stats.channel_message_counts
         slots = self._by_prefix.get(prefix)
         if slots is None:
             slots = self._by_prefix[prefix] = {}
         indices = chunk.message_indices          # cleared by a chunk's reset(), never replaced
         out = chunk.record_writer._buffer        # replaced when a chunk ends: re-read after one may have
-        write = out.write
         pos = out.tell()
+        # the records' bytes, written to the chunk in one call at the end or before the chunk
+        # may end (``flush``); the file statistics' per-channel counts are the slots' sequence
+        # numbers, set in ``finish`` (``_sync_channel_counts``)
+        parts: list[bytes] = []
         last_s: float | None = None
         t_ns = 0
         # the batch's time span and count go into the file statistics and the chunk once, at the
@@ -213,6 +215,9 @@ class McapRecorder:
         lo = hi = 0
 
         def flush() -> None:
+            if parts:
+                out.write(b"".join(parts))
+                parts.clear()
             if not n:
                 return
             if stats.message_count == 0 or lo < stats.message_start_time:
@@ -227,13 +232,13 @@ class McapRecorder:
             chunk.num_messages += n
 
         for topic, msg_type, payload, sim_time_s in records:
-            slot = slots.get(topic)
-            if slot is None:
+            try:
+                slot = slots[topic]
+            except KeyError:
                 flush()
                 n = 0
                 slot = slots[topic] = self._slots[self._channel(prefix + topic, msg_type)]
                 out = chunk.record_writer._buffer    # registering may have ended the chunk
-                write = out.write
                 pos = out.tell()
             cid, seq = slot
             slot[1] = seq + 1
@@ -248,23 +253,30 @@ class McapRecorder:
                 hi = t_ns
             n += 1
             written += 1
-            counts[cid] += 1
-            index = indices.get(cid)
-            if not index:
-                index = indices[cid] = _PackedMessageIndex(channel_id=cid, records=[])
-            index.records.append((t_ns, pos))
-            write(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
-            write(payload)
+            try:
+                indices[cid].records.append((t_ns, pos))
+            except KeyError:
+                indices[cid] = _PackedMessageIndex(channel_id=cid, records=[(t_ns, pos)])
+            parts.append(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
+            parts.append(payload)
             pos += 31 + len(payload)             # the record: 9-byte opcode and length, 22 + payload
             if pos > chunk_size:
                 flush()
                 n = 0
                 finalize()
                 out = chunk.record_writer._buffer
-                write = out.write
                 pos = out.tell()
         flush()
         self.n_messages += written
+
+    def _sync_channel_counts(self) -> None:
+        """The file statistics' message count per channel: the messages written on it, which is
+        its slot's next sequence number (``write`` and ``write_many`` both advance it)."""
+        stats = getattr(self._writer, "_Writer__statistics", None)
+        if stats is not None:
+            counts = stats.channel_message_counts
+            for cid, seq in self._slots.values():
+                counts[cid] = seq
 
     def tick_done(self, tick: int) -> None:
         if tick - self._last_flush_tick >= self.flush_every_ticks:
@@ -283,6 +295,7 @@ class McapRecorder:
         try:
             self._writer.add_metadata("run_status", {"status": status, "reason": reason,
                                                      "messages": str(self.n_messages)})
+            self._sync_channel_counts()
             self._writer.finish()
             self._fh.close()
             target = self.final_path if status == "complete" else self.final_path.with_suffix(f".{status}.mcap")
