@@ -51,6 +51,8 @@ class Stepper:
         # the readiness rule of every tick, precomputed from the declaration
         self._period = spec.period_ticks
         self._schedule = _schedule(spec, self._keep, self._period)
+        # the same rule grouped by lag, as ``advance`` tests it: one tick's bucket per lag
+        self._ready_schedule = _by_lag(self._schedule)
         self._outputs = {o.topic for o in spec.outputs}
         self._inputs = {i.topic for i in spec.inputs}
         self._allowed = frozenset((i.topic, i.lag_ticks) for i in spec.inputs)
@@ -66,7 +68,7 @@ class Stepper:
         #: the grant it last advanced to (a driver's bookkeeping)
         self.granted = -1
         # what ``advance`` reads on every call, in one attribute (none of it changes)
-        self._fixed = (core, self._by_tick, self._keep, self.records_all, self._schedule, self._period,
+        self._fixed = (core, self._by_tick, self._keep, self.records_all, self._ready_schedule, self._period,
                        self._owns_inbox, self._tick_inputs, self._outputs, self.name, self._steps, self._releases)
 
     @property
@@ -158,11 +160,16 @@ class Stepper:
                         self._check(released, k)
                         out += released
                 self.released = True
-            # ready(): every input the declaration requires at tick k is in (inlined: per tick)
-            for topic, lag in (schedule[(k - keep) % period] if k >= keep else self.spec.required_at(k)):
+            # ready(): every input the declaration requires at tick k is in (inlined: per tick),
+            # the inputs of one lag looked up in that tick's bucket
+            for lag, topics in (schedule[(k - keep) % period] if k >= keep
+                                else _by_lag([self.spec.required_at(k)])[0]):
                 bucket = by_tick.get(k - lag)
-                if bucket is None or topic not in bucket:
+                if bucket is None:
                     return out
+                for topic in topics:
+                    if topic not in bucket:
+                        return out
             if steps:
                 # one TickInputs per stepper, moved to tick k (a core uses it during step only)
                 inputs.tick = k
@@ -213,4 +220,20 @@ def _schedule(spec: ServiceSpec, first: int, period: int) -> list[tuple[tuple[st
             out.append(tuple((t, lag) for t, lag, p, o in ins if k % p == o))
         else:
             out.append(always)
+    return out
+
+
+def _by_lag(schedule: list[tuple[tuple[str, int], ...]]) -> list[tuple[tuple[int, tuple[str, ...]], ...]]:
+    """Each tick's required (topic, lag) pairs as (lag, topics) groups, lags in first-seen
+    order; ticks whose pairs are the same tuple share one grouped tuple."""
+    grouped: dict[int, tuple[tuple[int, tuple[str, ...]], ...]] = {}
+    out = []
+    for required in schedule:
+        g = grouped.get(id(required))
+        if g is None:
+            by: dict[int, list[str]] = {}
+            for topic, lag in required:
+                by.setdefault(lag, []).append(topic)
+            g = grouped[id(required)] = tuple((lag, tuple(topics)) for lag, topics in by.items())
+        out.append(g)
     return out
