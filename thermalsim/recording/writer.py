@@ -31,6 +31,8 @@ from thermalsim.protocols.codec import json_schema
 NS_PER_S = 1_000_000_000
 _MESSAGE_INDEX_OPCODE = 0x07
 _MESSAGE_HEADER = struct.Struct("<BQHIQQ")   # MCAP Message record: opcode 0x05, length, channel, sequence, times
+_MESSAGE_HEAD = struct.Struct("<BQHI")       # the same record's opcode, length, channel and sequence ...
+_MESSAGE_TIMES = struct.Struct("<QQ")        # ... and its log and publish times, which follow them
 _MESSAGE_OPCODE = 0x05
 
 
@@ -196,7 +198,7 @@ class McapRecorder:
             for topic, msg_type, payload, sim_time_s in records:
                 self._write(prefix + topic, msg_type, payload, sim_time_s)
             return
-        pack = _MESSAGE_HEADER.pack
+        pack = _MESSAGE_HEAD.pack                # the times' 16 bytes packed once per time stamp
         slots = self._by_prefix.get(prefix)
         if slots is None:
             slots = self._by_prefix[prefix] = {}
@@ -209,6 +211,7 @@ class McapRecorder:
         parts: list[bytes] = []
         last_s: float | None = None
         t_ns = 0
+        times = b""
         # the batch's time span and count go into the file statistics and the chunk once, at the
         # end or before anything that may end the chunk (``flush``), as add_message would leave them
         n = written = 0
@@ -245,6 +248,7 @@ class McapRecorder:
             if sim_time_s != last_s:             # a tick's messages share their time stamp
                 last_s = sim_time_s
                 t_ns = int(round(sim_time_s * NS_PER_S))
+                times = _MESSAGE_TIMES.pack(t_ns, t_ns)
             if not n:
                 lo = hi = t_ns
             elif t_ns < lo:
@@ -257,7 +261,8 @@ class McapRecorder:
                 indices[cid].records.append((t_ns, pos))
             except KeyError:
                 indices[cid] = _PackedMessageIndex(channel_id=cid, records=[(t_ns, pos)])
-            parts.append(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq, t_ns, t_ns))
+            parts.append(pack(_MESSAGE_OPCODE, 22 + len(payload), cid, seq))
+            parts.append(times)
             parts.append(payload)
             pos += 31 + len(payload)             # the record: 9-byte opcode and length, 22 + payload
             if pos > chunk_size:
