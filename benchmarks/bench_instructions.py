@@ -4,7 +4,9 @@ CPU time on a machine shared with other work moves by 10-30 % between identical 
 and core contention); the instruction count does not (< 0.5 %). Each runtime is run under
 valgrind's callgrind with instrumentation off (valgrind's plain speed) through imports, data
 loading and one warm run, then on for exactly one ``run_inprocess`` (cores built, loop,
-recording finished); a second process counts building the cores alone, and the loop is the
+recording finished), counted only inside one ``functools.reduce`` call around it (callgrind's
+``--toggle-collect``: the polling that switches instrumentation on and off is not counted, so
+repeated counts agree to ~0.1 %); a second process counts building the cores alone, and the loop is the
 difference - what ``bench_sim_speed.py`` reports as "loop CPU". A baseline git ref is laid out as the installed package (``bench_sim_speed.build_overlay``).
 Needs ``valgrind`` on PATH; a winter day takes a few minutes per runtime (the instrumented part
 runs ~50x slower than native).
@@ -29,7 +31,7 @@ from bench_sim_speed import build_overlay  # noqa: E402
 DEFAULT_BASELINE_REF = "52b0fdb"
 
 DRIVER = r'''
-import importlib, os, subprocess, sys, tempfile
+import functools, importlib, os, subprocess, sys, tempfile
 from pathlib import Path
 import thermalsim.runtime.plan as plan_mod
 from thermalsim.runtime.inprocess import run_inprocess
@@ -54,13 +56,18 @@ with tempfile.TemporaryDirectory() as tmp:
     run_inprocess(sc, Path(tmp) / "warm.mcap", progress=False)      # data caches warm, as a first run leaves them
     if memo is not None:
         memo.clear()                   # a single run builds its own occupancy pool (bench_sim_speed.py)
+    def measured():
+        if part == "run":
+            run_inprocess(sc, Path(tmp) / "run.mcap", progress=False)
+            return []
+        p = plan_mod.build_plan(sc)     # building the cores only: the run's start-up
+        return [p.make_core(n, sc, sc.run_id, Path(tmp) / "cores.mcap" if p.spec(n).records_all else None)
+                for n in p.names]
+
     instrument("on")
-    if part == "run":
-        run_inprocess(sc, Path(tmp) / "run.mcap", progress=False)
-    else:                              # building the cores only: the run's start-up
-        p = plan_mod.build_plan(sc)
-        cores = [p.make_core(n, sc, sc.run_id, Path(tmp) / "cores.mcap" if p.spec(n).records_all else None)
-                 for n in p.names]
+    # counted: only what runs inside this one C call (valgrind --toggle-collect), not the
+    # polling around callgrind_control, whose length follows the machine's load
+    cores = functools.reduce(lambda _a, _b: measured(), [0, 1])
     instrument("off")
     if part != "run":
         for core in cores:
@@ -77,7 +84,8 @@ def count(scenario: str, part: str, pythonpath: str | None) -> tuple[int, int]:
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
     with tempfile.TemporaryDirectory() as cwd:
-        proc = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", "--callgrind-out-file=/dev/null",
+        proc = subprocess.run(["valgrind", "--tool=callgrind", "--instr-atstart=no", "--collect-atstart=no",
+                               "--toggle-collect=functools_reduce", "--callgrind-out-file=/dev/null",
                                sys.executable, "-c", DRIVER, scenario, part], env=env, cwd=cwd, capture_output=True,
                               text=True)
     got = re.search(r"Collected : (\d+)", proc.stderr)
