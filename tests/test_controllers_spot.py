@@ -109,3 +109,29 @@ def test_clip_unit_is_numpys_clip_bit_for_bit() -> None:
         want = float(np.clip(x, 0.0, 1.0))
         assert clip_unit(x).hex() == want.hex(), x
     assert math.isnan(clip_unit(math.nan)) and math.isnan(float(np.clip(math.nan, 0.0, 1.0)))
+
+
+def test_the_float_fan_rule_is_the_numpy_one_bit_for_bit() -> None:
+    """The agent's per-tick fan rule on Python floats (``fan_speed_value``) equals ``fan_speed``
+    (Eq. 11 and ``fan_speed_for_effect`` on numpy) for every temperature: both seasons' bands,
+    other margins, values around the switch-on point and the saturation, infinities and NaN."""
+    import math
+
+    import numpy as np
+
+    from thermalsim.physics.comfort import P1, ComfortBand
+    from thermalsim.services.spot.core import fan_speed, fan_speed_value
+
+    rng = np.random.default_rng(5)
+    for season in ("summer", "winter"):
+        pmv_high = ComfortBand.for_season(season).pmv_high
+        on_c = (pmv_high - P1 * 0.25 + 5.4668) / P1          # where the fan switches on
+        temps = [-0.0, 0.0, on_c, math.nextafter(on_c, 0.0), math.nextafter(on_c, 99.0), on_c + 3.45, on_c + 3.46,
+                 40.0, 1e308, -1e308, math.inf, -math.inf, *rng.normal(on_c, 2.0, 3000).tolist()]
+        for margin in (0.25, 0.0, 1.0):
+            for t in temps:
+                want = fan_speed(t, pmv_high, margin)
+                assert fan_speed_value(t, pmv_high, margin).hex() == want.hex(), (season, margin, t)
+        assert sum(fan_speed_value(t, pmv_high) > 0.0 for t in temps) > 1000     # the fan ran, too
+    got, want = fan_speed_value(math.nan, 0.5), fan_speed(math.nan, 0.5)
+    assert math.isnan(got) and math.isnan(want)

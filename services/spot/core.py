@@ -15,9 +15,12 @@ Margins: 0.25 K (the PMV equivalent P1 * 0.25 for the fan) so the device does no
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from thermalsim.physics.comfort import FAN_MAX_USEFUL_M_S, P1, fan_speed_for_effect, linear_pmv
+from thermalsim.physics.comfort import (FAN_MAX_EFFECT_PMV, FAN_MAX_USEFUL_M_S, P1, P2, P3, P4, fan_speed_for_effect,
+                                        linear_pmv)
 from thermalsim.protocols import OccupancyActual, RoomStates, SpotCommand
 from thermalsim.protocols.codec import message_builder
 from thermalsim.runtime.core import TICK_S, Outbound, ServiceContext, ServiceCore, TickInputs
@@ -34,6 +37,26 @@ def fan_speed(t_oc_c: float, pmv_high: float, margin_k: float = SPOT_MARGIN_K) -
     if pmv0 <= target:
         return 0.0
     return min(float(fan_speed_for_effect(pmv0 - target)), FAN_MAX_USEFUL_M_S)
+
+
+def fan_speed_value(t_oc_c: float, pmv_high: float, margin_k: float = SPOT_MARGIN_K) -> float:
+    """``fan_speed`` on Python floats, bit for bit (the agent's per-tick form): the same IEEE
+    operations in the same order as Eq. 11's still-air PMV, ``fan_speed_for_effect``'s clip,
+    discriminant and root (``np.clip`` replaces a value only when it is strictly beyond a
+    bound, so NaN and -0.0 pass; ``np.maximum(d, 0.0)`` keeps NaN and turns -0.0 into 0.0;
+    ``math.sqrt`` and ``np.sqrt`` are both the correctly rounded square root) - without
+    numpy's dispatch on 0-d arrays (test_controllers_spot.py holds the two equal)."""
+    v = 0.0
+    pmv0 = P1 * t_oc_c - P2 * v + P3 * v * v - P4
+    target = pmv_high - P1 * margin_k
+    if pmv0 <= target:
+        return 0.0
+    w = pmv0 - target
+    w = 0.0 if w < 0.0 else w
+    w = FAN_MAX_EFFECT_PMV if w > FAN_MAX_EFFECT_PMV else w
+    disc = P2 * P2 - 4.0 * P3 * w
+    disc = disc if disc > 0.0 or disc != disc else 0.0
+    return min((P2 - math.sqrt(disc)) / (2.0 * P3), FAN_MAX_USEFUL_M_S)
 
 
 def heater_duty(t_oc_c: float, t_un_c: float, t_low_c: float, *, alpha_in_kw_k: float, q_oc_kw: float,
@@ -81,6 +104,7 @@ class SpotCore(ServiceCore):
         self._command = message_builder(SpotCommand)     # SpotCommand(...), without a setattr per field
         p = self.params
         self._t_low_c = self.band.t_low_c
+        self._pmv_high = self.band.pmv_high             # [-] the band's upper PMV, formed once
         self._heater_params = (p.alpha_in_kw_k, p.q_oc_kw, p.q_he_kw)     # [kW/K, kW, kW]
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
@@ -90,7 +114,7 @@ class SpotCore(ServiceCore):
         occupied = bool(occ.occupied[i])
         fan, duty, mode = 0.0, 0.0, "off"
         if occupied and self.mode == "fan":
-            fan = fan_speed(rooms.t_oc_c[i], self.band.pmv_high)
+            fan = fan_speed_value(rooms.t_oc_c[i], self._pmv_high)
             mode = "fan" if fan > 0 else "off"
         elif occupied and self.mode == "heater":
             a_in, q_oc, q_he = self._heater_params
