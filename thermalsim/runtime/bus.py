@@ -1,7 +1,7 @@
 """The bus: a thin wrapper over a Zenoh session delivering everything into one queue, or -
 once a handler is set (``deliver_to``) - straight to that handler from Zenoh's callback
 thread (no hand-off to another thread: the fast path for services whose steps are short).
-Facts designed around (measured with zenoh 1.10, docs/architecture.md): publish with
+Facts designed around (measured with zenoh 1.10, docs/bus-performance.md): publish with
 CongestionControl.BLOCK (the default DROP can lose messages under load); the coordinator
 runs a router-mode session on a loopback port and every service is a client of it, with
 multicast scouting off (peers on a hub do not hear each other without gossip; and a peer link

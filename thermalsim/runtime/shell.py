@@ -198,7 +198,10 @@ class ServiceRunner:
             if not key.startswith(self._root):
                 raise ValueError(f"key {key!r} is not in run {self.topics.run_id!r}")
             suffix = key[len(self._root):]
-            got = (suffix, topic_type(suffix))
+            # a service's outputs carry the class their declaration names (a new service's topic
+            # needs nothing else); the runtime's own topics (clock, svc/...) the protocol's table
+            output = self.graph.outputs.get(suffix)
+            got = (suffix, output.message if output is not None else topic_type(suffix))
             if len(self._suffix_cache) < 10000:
                 self._suffix_cache[key] = got
         return got
