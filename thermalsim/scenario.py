@@ -306,8 +306,8 @@ def scenario_from_text(text: str, path: str | Path = "<memory>") -> Scenario:
     ct = _t(doc, "controller", path)
     _known(ct, {"kind", "options", "decision_period_s", "horizon_h"}, path, "controller")
     kind = _val(ct, "kind", str, path, "controller.kind")
-    if kind not in CONTROLLER_KINDS:
-        raise ConfigError(path, "controller.kind", f"must be one of {list(CONTROLLER_KINDS)}, got {kind!r}")
+    if kind not in SPECS:                 # the registry as it is now (a controller is its row there)
+        raise ConfigError(path, "controller.kind", f"must be one of {list(SPECS)}, got {kind!r}")
     options = ct.get("options", {})
     if not isinstance(options, Mapping):
         raise ConfigError(path, "controller.options", "must be a table")

@@ -23,7 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from thermalsim.metrics.iso import CATEGORY_B_PMV, IsoAssumptions, IsoPmvResult, iso_band_bounds, iso_pmv_of
-from thermalsim.metrics.registry import ISO_REASONS, RUN_KPIS, Ctx, KpiSpec, WindowStats, expand_keys, kpi_unit
+from thermalsim.metrics import registry as _registry
+from thermalsim.metrics.registry import ISO_REASONS, Ctx, KpiSpec, WindowStats, expand_keys, kpi_unit
 from thermalsim.physics import power as _power
 from thermalsim.physics.comfort import P1, linear_pmv
 from thermalsim.recording.rundata import RunData
@@ -592,7 +593,7 @@ class KpiAccumulator:
         return out
 
     def _specs(self) -> list[KpiSpec]:
-        return [s for s in RUN_KPIS if self.iso is not None or not s.needs_iso]
+        return [s for s in _registry.RUN_KPIS if self.iso is not None or not s.needs_iso]
 
     def _evaluate(self) -> tuple[dict[str, tuple[float, KpiSpec, Ctx]], dict[int, WindowStats], WindowStats]:
         days = self._day_stats()
@@ -673,7 +674,7 @@ def iso_discomfort_kpis(run: RunData, iso: IsoPmvResult, *,
     acc = KpiAccumulator.for_run(run, warmup_days=warmup_days, iso=iso.assumptions)
     acc.update(run, ComfortSeries(pmv_series(run.t_oc_c, run.fan_speed_m_s), iso))
     suffixes = [tolerance_suffix(t) for t in acc.tolerances_k]
-    keys = {k for s in RUN_KPIS if s.needs_iso for k, _ in expand_keys(s, run.room_ids, suffixes)}
+    keys = {k for s in _registry.RUN_KPIS if s.needs_iso for k, _ in expand_keys(s, run.room_ids, suffixes)}
     res = acc.result()
     notes = acc.notes()
     return {k: v for k, v in res.items() if k in keys}, {k: v for k, v in notes.items() if k in keys}

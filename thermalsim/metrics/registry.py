@@ -179,7 +179,6 @@ RUN_KPIS: tuple[KpiSpec, ...] = (
             "ISO 7730 applicability", lambda s, c: float(s.iso_nan.sum()), needs_iso=True),
 )
 
-_BY_KEY: dict[str, KpiSpec] = {k.key: k for k in RUN_KPIS}
 _FIELD = {"room": r"[A-Za-z0-9_-]+", "tol": r"(?:_tol\d{3})?"}
 
 
@@ -191,13 +190,25 @@ def _template_pattern(spec: KpiSpec) -> re.Pattern[str]:
     return re.compile(f"^{day}{body}$")
 
 
-# literal templates first, so "disc_pct_pooled" is not taken for a room called "pooled"
-_PATTERNS = sorted(((_template_pattern(s), s) for s in RUN_KPIS), key=lambda ps: (ps[1].per_room, ps[1].per_tol))
+#: the matchers of the declared templates, built from RUN_KPIS as it is when first asked for
+#: (so everything follows the one table: adding a KPI is its row there)
+_PATTERNS_OF: dict[int, tuple[tuple[KpiSpec, ...], list[tuple[re.Pattern[str], KpiSpec]]]] = {}
+
+
+def _patterns() -> list[tuple[re.Pattern[str], KpiSpec]]:
+    """The template matchers of :data:`RUN_KPIS`, literal templates first, so "disc_pct_pooled"
+    is not taken for a room called "pooled"."""
+    specs = RUN_KPIS
+    built = _PATTERNS_OF.get(id(specs))
+    if built is None or built[0] is not specs:
+        built = _PATTERNS_OF[id(specs)] = (specs, sorted(((_template_pattern(s), s) for s in specs),
+                                                         key=lambda ps: (ps[1].per_room, ps[1].per_tol)))
+    return built[1]
 
 
 def kpi_spec(key: str) -> KpiSpec:
     """The declared spec a key was expanded from (KeyError if none)."""
-    for pattern, spec in _PATTERNS:
+    for pattern, spec in _patterns():
         if pattern.match(key):
             return spec
     raise KeyError(f"{key!r} is not a declared KPI (thermalsim.metrics.registry.RUN_KPIS)")
