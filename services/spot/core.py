@@ -108,19 +108,19 @@ class SpotCore(ServiceCore):
         self._heater_params = (p.alpha_in_kw_k, p.q_oc_kw, p.q_he_kw)     # [kW/K, kW, kW]
 
     def step(self, tick: int, inputs: TickInputs) -> list[Outbound]:
-        rooms = inputs.get("plant/rooms")
-        occ = inputs.get("occupancy/actual")
         i = self.index
-        occupied = bool(occ.occupied[i])
         fan, duty, mode = 0.0, 0.0, "off"
-        if occupied and self.mode == "fan":
-            fan = fan_speed_value(rooms.t_oc_c[i], self._pmv_high)
-            mode = "fan" if fan > 0 else "off"
-        elif occupied and self.mode == "heater":
-            a_in, q_oc, q_he = self._heater_params
-            duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self._t_low_c, alpha_in_kw_k=a_in, q_oc_kw=q_oc,
-                               q_he_kw=q_he)
-            mode = "heater" if duty > 0 else "off"
-        msg = self._command(run_id=self.run_id, tick=tick, sim_time_s=tick * TICK_S, source=self.name,
-                            room_id=self.room_id, fan_speed_m_s=fan, heater_duty=duty, mode=mode)
+        if inputs.get("occupancy/actual").occupied[i]:      # an empty room: off, its readings unused
+            rooms = inputs.get("plant/rooms")
+            if self.mode == "fan":
+                fan = fan_speed_value(rooms.t_oc_c[i], self._pmv_high)
+                mode = "fan" if fan > 0 else "off"
+            elif self.mode == "heater":
+                a_in, q_oc, q_he = self._heater_params
+                duty = heater_duty(rooms.t_oc_c[i], rooms.t_un_c[i], self._t_low_c, alpha_in_kw_k=a_in,
+                                   q_oc_kw=q_oc, q_he_kw=q_he)
+                mode = "heater" if duty > 0 else "off"
+        # SpotCommand's fields in definition order: run_id, tick, sim_time_s, source, room_id,
+        # fan_speed_m_s, heater_duty, mode (positional: five agents a tick)
+        msg = self._command(self.run_id, tick, tick * TICK_S, self.name, self.room_id, fan, duty, mode)
         return [(self.topic, msg)]
