@@ -138,3 +138,64 @@ def test_the_next_decision_solves_from_the_repaired_shifted_basis_to_the_lp_opti
             assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
             values.append(hs.getInfo().objective_function_value)
         assert values[0] == pytest.approx(values[1], rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["winter-sa-0900-morning", "winter-sa-1700-afternoon"])
+def test_the_first_trust_region_lp_reaches_the_same_optimum_by_either_simplex(name: str) -> None:
+    """``carried_tr_simplex``: a decision's first trust-region LP, from the repaired shifted basis, solved
+    by HiGHS's choice of simplex (simplex_strategy 0: primal from a primal-feasible start) and by the
+    dual simplex reaches the optimum of the same LP solved from scratch (docs/mpc.md §5.7)."""
+    pb, warm = load_instance(name)
+    pb.occupant_heat_comfort = "robust"
+    solver = ScpSolver(pb)
+    res = solver.solve(pb, warm)
+    nxt = _next_problem(pb, res)
+    sd = static_data(nxt)
+    it = solver._start(nxt, sd, shift_plan(res.plan))
+    lay = solver.layout
+    lp = lay.assemble(solver.numbers(nxt, sd, it, 0.125))
+    start = lay.repair_basis(lp, *lay.shift_basis(*res.lp_points["tr"]))
+    values = {}
+    for strategy, basis in ((0, start), (1, start), (1, None)):
+        hs = solver._new_highs()
+        hs.setOptionValue("simplex_strategy", strategy)
+        hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
+                     lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
+        if basis is not None:
+            hs.setBasis(solver._basis(*basis))
+        hs.run()
+        assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
+        values[(strategy, basis is None)] = hs.getInfo().objective_function_value
+    scratch = values[(1, True)]
+    assert values[(0, False)] == pytest.approx(scratch, rel=1e-9, abs=1e-9)
+    assert values[(1, False)] == pytest.approx(scratch, rel=1e-9, abs=1e-9)
+
+
+def test_the_carried_trust_region_lp_uses_highs_choice_only_where_the_bases_are_repaired() -> None:
+    """Default ``carried_tr_simplex = "auto"``: HiGHS's choice for the first trust-region LP where the shifted
+    bases are repaired (the SPOT heater in the LP), the dual simplex elsewhere and for every later LP (the
+    trust-region instance is left on the dual simplex after each solve); a bad value is refused."""
+    sa, warm = load_instance("winter-sa-0900-morning")
+    ns, _ = load_instance("winter-ns-1200-midday")
+    assert ScpSolver(sa).choose_carried_tr and not ScpSolver(ns).choose_carried_tr
+    assert not ScpSolver(sa, ScpOptions(carried_tr_simplex="dual")).choose_carried_tr
+    assert ScpSolver(ns, ScpOptions(carried_tr_simplex="choose")).choose_carried_tr
+    assert not ScpSolver(sa, ScpOptions(repair_basis="off")).choose_carried_tr
+    solver = ScpSolver(sa)
+    seen: list[int] = []
+    original = solver._solve_lp
+
+    def spy(hs, *args, **kwargs):  # noqa: ANN001, ANN202 - records the strategy each LP is solved with
+        if hs is solver.highs_by_kind["tr"]:
+            seen.append(int(hs.getOptionValue("simplex_strategy")[1]))
+        return original(hs, *args, **kwargs)
+
+    solver._solve_lp = spy  # type: ignore[method-assign]
+    first = solver.solve(sa, warm)
+    assert seen and set(seen) == {1}                       # no carried basis: the dual simplex throughout
+    seen.clear()
+    solver.solve(sa, shift_plan(first.plan), first.lp_points)
+    assert seen[0] == 0 and set(seen[1:]) <= {1}
+    assert int(solver.highs_by_kind["tr"].getOptionValue("simplex_strategy")[1]) == 1
+    with pytest.raises(ValueError, match="carried_tr_simplex"):
+        ScpSolver(sa, ScpOptions(carried_tr_simplex="primal"))

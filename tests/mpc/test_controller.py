@@ -106,7 +106,8 @@ def test_published_command_is_projected_onto_the_schema_bounds(make_scenario) ->
                                         ("scp_skip_feasible_polish = 1", "scp_skip_feasible_polish"),
                                         ("scp_block_after_steps = 1.5", "scp_block_after_steps"),
                                         ("scp_tol_rel = -1e-5", "scp_tol_rel"),
-                                        ("scp_reject_stop_factor = -1.0", "scp_reject_stop_factor")])
+                                        ("scp_reject_stop_factor = -1.0", "scp_reject_stop_factor"),
+                                        ('lp_carried_tr_simplex = "primal"', "lp_carried_tr_simplex")])
 def test_a_bad_mpc_option_value_names_the_file_and_field(make_scenario, line: str, field: str) -> None:
     from thermalsim.building import ConfigError
     path = make_scenario("badopt", controller="mpc-ns", spot=False)

@@ -227,6 +227,7 @@ class MpcController:
                                            block_after_steps=int(opts.get("scp_block_after_steps", 0)),
                                            repair_basis=str(opts.get("lp_repair_start_basis", "heater")),
                                            polish_simplex=str(opts.get("lp_polish_simplex", "auto")),
+                                           carried_tr_simplex=str(opts.get("lp_carried_tr_simplex", "auto")),
                                            alien_start_basis=bool(opts.get("lp_alien_start_basis", True)),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:

@@ -40,6 +40,9 @@ MPC_OPTIONS: dict[str, str] = {
                              "'heater' (when the SPOT heater is in the LP), 'always' or 'off' ['heater']",
     "lp_alien_start_basis": "solver 'lp': pass every start basis built from status codes to HiGHS as alien (factorised "
                             "and completed in setBasis), not only those without one basic variable per row [false]",
+    "lp_carried_tr_simplex": "solver 'lp': simplex of a decision's first trust-region LP (started from the previous "
+                             "decision's basis shifted): 'auto' (HiGHS's choice, primal from a primal-feasible start, "
+                             "where the shifted bases are repaired; else dual), 'choose' or 'dual' ['auto']",
     "lp_polish_simplex": "solver 'lp': simplex of the fixed-flow LP, 'auto' (primal with the SPOT heater in the LP and "
                          "an unrepaired start basis, else dual), 'dual' or 'primal' ['auto']",
 }
@@ -48,7 +51,11 @@ MPC_OPTIONS: dict[str, str] = {
 MPC_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "scp_solver": ("lp", "legacy"), "scp_assembly": ("numpy", "pyomo"), "scp_update": ("direct", "pyomo"),
     "spot_devices": ("season", "both"), "occupant_heat_comfort": ("robust", "nominal"),
+    "lp_carried_tr_simplex": "solver 'lp': simplex of a decision's first trust-region LP (started from the previous "
+                             "decision's basis shifted): 'auto' (HiGHS's choice, primal from a primal-feasible start, "
+                             "where the shifted bases are repaired; else dual), 'choose' or 'dual' ['auto']",
     "lp_polish_simplex": ("auto", "dual", "primal"), "lp_repair_start_basis": ("heater", "always", "off"),
+    "lp_carried_tr_simplex": ("auto", "choose", "dual"),
 }
 #: numeric options: (type, smallest allowed value)
 MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {

@@ -113,6 +113,14 @@ class ScpOptions:
     # those without exactly one basic variable per row (the same plans on the 12 benchmark days, ~8 % less
     # MPC CPU; docs/mpc.md §3, §8)
     alien_start_basis: bool = True
+    # simplex of a decision's first trust-region LP, the one started from the previous decision's basis shifted:
+    # "choose" = HiGHS's own choice (simplex_strategy 0: the primal simplex when that start basis is primal feasible,
+    # else the dual), "dual", or "auto" = "choose" where the shifted start bases are repaired (SA in winter), else
+    # "dual". From a repaired shifted basis the start is often primal feasible but dual infeasible in a few one-sided
+    # rows (a binding comfort or room-limit row that should leave the active set), and the dual simplex then starts
+    # with dual phase 1, which loses the primal feasibility: 63.7-76.2 -> 36.4-58.2 simplex iterations for that LP on
+    # the three SA winter benchmark days (docs/mpc.md §5.7)
+    carried_tr_simplex: str = "auto"
 
 
 @dataclass
@@ -251,6 +259,12 @@ class ScpSolver:
             raise ValueError(f"ScpOptions.repair_basis must be 'heater', 'always' or 'off', got {self.opt.repair_basis!r}")
         #: the shifted start bases of a decision's first LPs are repaired (LpLayout.repair_basis)
         self.repairs_basis = self.opt.repair_basis == "always" or (self.opt.repair_basis == "heater" and self.layout.heater)
+        if self.opt.carried_tr_simplex not in ("auto", "choose", "dual"):
+            raise ValueError("ScpOptions.carried_tr_simplex must be 'auto', 'choose' or 'dual', "
+                             f"got {self.opt.carried_tr_simplex!r}")
+        #: a decision's first trust-region LP, from the carried basis, by HiGHS's choice of simplex (primal if feasible)
+        self.choose_carried_tr = self.opt.carried_tr_simplex == "choose" or (self.opt.carried_tr_simplex == "auto"
+                                                                             and self.repairs_basis)
         if self.opt.polish_simplex == "primal" or (self.opt.polish_simplex == "auto" and self.layout.heater
                                                    and not self.repairs_basis):
             self.highs_by_kind["polish"].setOptionValue("simplex_strategy", 4)       # primal simplex
@@ -616,6 +630,7 @@ class ScpSolver:
             loaded = self._loaded.get(kind)
             c0 = time.process_time()
             bounds_only = loaded is not None and loaded[0] == at.serial and kind in bases
+            from_carried = False                            # started from the previous decision's basis, shifted
             if bounds_only:
                 assert loaded is not None
                 lp, keep = loaded[1], loaded[2]
@@ -637,6 +652,7 @@ class ScpSolver:
                     start, start_from = hs.getBasis(), (hs, loaded[1], loaded[2], loaded[3], loaded[4])
                 elif kind in carried and kind in o.carry_bases:
                     start = carried.pop(kind)
+                    from_carried = True
                     if self.repairs_basis:
                         start = self.layout.repair_basis(lp, *start)
                 elif last_basis is not None:
@@ -651,8 +667,15 @@ class ScpSolver:
                         start = self._full_status(from_hs, from_lp, from_keep, from_cols, from_res.col,
                                                   from_res.row_value)
                     keep = grown
-            res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only,
-                                             keep_duals=kind == "polish" and o.certificate)
+            choose = from_carried and kind == "tr" and self.choose_carried_tr
+            if choose:
+                hs.setOptionValue("simplex_strategy", 0)     # HiGHS's choice: primal from a primal-feasible start
+            try:
+                res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only,
+                                                 keep_duals=kind == "polish" and o.certificate)
+            finally:
+                if choose:
+                    hs.setOptionValue("simplex_strategy", 1)  # the dual simplex for every other LP of the kind
             self._loaded[kind] = (at.serial, lp, keep, cols, res)
             if self.trace is not None:
                 self.trace.append((n_lp, kind + ("-bounds" if bounds_only else ""), res.simplex_iterations,
