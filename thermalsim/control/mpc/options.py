@@ -51,9 +51,6 @@ MPC_OPTIONS: dict[str, str] = {
 MPC_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "scp_solver": ("lp", "legacy"), "scp_assembly": ("numpy", "pyomo"), "scp_update": ("direct", "pyomo"),
     "spot_devices": ("season", "both"), "occupant_heat_comfort": ("robust", "nominal"),
-    "lp_carried_tr_simplex": "solver 'lp': simplex of a decision's first trust-region LP (started from the previous "
-                             "decision's basis shifted): 'auto' (HiGHS's choice, primal from a primal-feasible start, "
-                             "where the shifted bases are repaired; else dual), 'choose' or 'dual' ['auto']",
     "lp_polish_simplex": ("auto", "dual", "primal"), "lp_repair_start_basis": ("heater", "always", "off"),
     "lp_carried_tr_simplex": ("auto", "choose", "dual"),
 }
