@@ -42,9 +42,11 @@ def _basic_mask(basis: object, n_cols: int, n_rows: int) -> tuple[np.ndarray, np
     return col[:n_cols] == 1, row[:n_rows] == 1
 
 
-def census(folder: Path, options: list[str], blocks: bool) -> None:
+def census(problems: list, options: list[str], blocks: bool) -> tuple[dict, dict, int]:
+    """Solve ``problems`` (one day's decisions, in order) and count per LP kind: (kind -> [LPs, simplex
+    iterations, CPU s of the LP solves], kind -> column block or "rows" -> basic-status changes, decisions)."""
     opt = parse_options(options)
-    problems = load_day(folder)
+    total_simplex = 0
     solver: ScpSolver | None = None
     res = None
     per_kind: dict[str, list[float]] = defaultdict(lambda: [0, 0, 0.0])     # LPs, simplex it, run CPU s
@@ -90,6 +92,7 @@ def census(folder: Path, options: list[str], blocks: bool) -> None:
         log.clear()
         warm = shift_plan(res.plan) if res is not None else None
         res = solver.solve(pb, warm, res.lp_points if res is not None else None)
+        total_simplex += res.simplex_iterations
         kinds = _label(solver.trace)
         for kind, (its, cpu, changed) in zip(kinds, log):
             per_kind[kind][0] += 1
@@ -97,9 +100,12 @@ def census(folder: Path, options: list[str], blocks: bool) -> None:
             per_kind[kind][2] += cpu
             for name, n in changed.items():
                 moves[kind][name] += n
-    n_dec = len(problems)
+    assert sum(v[1] for v in per_kind.values()) == total_simplex     # every LP of every decision labelled
+    return dict(per_kind), {k: dict(v) for k, v in moves.items()}, len(problems)
+
+
+def report(per_kind: dict, moves: dict, n_dec: int, blocks: bool) -> None:
     total = sum(v[1] for v in per_kind.values())
-    print(f"{n_dec} decisions from {folder}; options {options or 'defaults'}")
     print(f"{'LP kind':<14}{'LPs/dec':>8}{'simplex/dec':>12}{'it/LP':>8}{'share':>7}{'LP CPU ms/dec':>15}")
     for kind in ("polish-start", "tr-first", "tr-later", "tr-bounds", "soc", "polish-final"):
         if kind not in per_kind:
@@ -148,7 +154,9 @@ def main() -> None:
     ap.add_argument("--scp", nargs="*", default=[])
     ap.add_argument("--blocks", action="store_true", help="basis changes per column block (slower)")
     args = ap.parse_args()
-    census(Path(args.folder), args.scp, args.blocks)
+    per_kind, moves, n_dec = census(load_day(Path(args.folder)), args.scp, args.blocks)
+    print(f"{n_dec} decisions from {args.folder}; options {args.scp or 'defaults'}")
+    report(per_kind, moves, n_dec, args.blocks)
 
 
 if __name__ == "__main__":
