@@ -108,6 +108,22 @@ def _next_problem(pb: MpcProblem, res) -> MpcProblem:
     return q
 
 
+def _optimum_from(solver: ScpSolver, lp, basis, simplex_strategy: int | None = None) -> float:  # noqa: ANN001
+    """The optimal objective value of ``lp`` (the LP's own units, docs/mpc.md §1) solved by a fresh HiGHS
+    instance of ``solver``, from ``basis`` (column and row status codes) or from scratch (``None``)."""
+    hs = solver._new_highs()
+    if simplex_strategy is not None:
+        hs.setOptionValue("simplex_strategy", simplex_strategy)
+    lay = solver.layout
+    hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
+                 lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
+    if basis is not None:
+        hs.setBasis(solver._basis(*basis))
+    hs.run()
+    assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
+    return float(hs.getInfo().objective_function_value)
+
+
 @pytest.mark.parametrize("name,mode", [("winter-sa-0900-morning", "robust"), ("winter-sa-1700-afternoon", "robust"),
                                        ("winter-ns-1200-midday", None), ("summer-sa-1200-midday", None)])
 def test_the_next_decision_solves_from_the_repaired_shifted_basis_to_the_lp_optimum(name: str, mode: str | None) -> None:
@@ -127,16 +143,7 @@ def test_the_next_decision_solves_from_the_repaired_shifted_basis_to_the_lp_opti
         col, row = lay.repair_basis(lp, *lay.shift_basis(*res.lp_points[kind]))
         assert _n_basic(col, row) == lay.n_rows
         assert not np.any((col == 1) & (lp.col_lower == lp.col_upper))
-        values = []
-        for start in ((col, row), None):
-            hs = solver._new_highs()
-            hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
-                         lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
-            if start is not None:
-                hs.setBasis(solver._basis(*start))
-            hs.run()
-            assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
-            values.append(hs.getInfo().objective_function_value)
+        values = [_optimum_from(solver, lp, start) for start in ((col, row), None)]
         assert values[0] == pytest.approx(values[1], rel=1e-9, abs=1e-9)
 
 
@@ -155,17 +162,8 @@ def test_the_first_trust_region_lp_reaches_the_same_optimum_by_either_simplex(na
     lay = solver.layout
     lp = lay.assemble(solver.numbers(nxt, sd, it, 0.125))
     start = lay.repair_basis(lp, *lay.shift_basis(*res.lp_points["tr"]))
-    values = {}
-    for strategy, basis in ((0, start), (1, start), (1, None)):
-        hs = solver._new_highs()
-        hs.setOptionValue("simplex_strategy", strategy)
-        hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
-                     lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
-        if basis is not None:
-            hs.setBasis(solver._basis(*basis))
-        hs.run()
-        assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
-        values[(strategy, basis is None)] = hs.getInfo().objective_function_value
+    values = {(strategy, basis is None): _optimum_from(solver, lp, basis, strategy)
+              for strategy, basis in ((0, start), (1, start), (1, None))}
     scratch = values[(1, True)]
     assert values[(0, False)] == pytest.approx(scratch, rel=1e-9, abs=1e-9)
     assert values[(1, False)] == pytest.approx(scratch, rel=1e-9, abs=1e-9)
