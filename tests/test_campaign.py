@@ -68,6 +68,11 @@ def test_bad_campaign_names_the_field(tmp_path):
                  '[strategy.v]\ncontroller = "mpc-ns"\noptions = { warp = 9 }\n')
     with pytest.raises(ConfigError, match="strategy.v.options.warp"):
         load_campaign(p)
+    for controller in ('"pid"', '["mpc-ns"]'):     # an unknown name, and a value that is no name at all
+        p.write_text('[campaign]\nname = "x"\nbase = "base.toml"\ndates = [2016-01-12]\nstrategies = ["v"]\n'
+                     f'[strategy.v]\ncontroller = {controller}\n')
+        with pytest.raises(ConfigError, match="strategy.v.controller"):
+            load_campaign(p)
 
 
 def _controller_at_tick_0(sc):

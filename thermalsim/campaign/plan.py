@@ -27,7 +27,8 @@ import tomli_w
 
 from thermalsim.building import ConfigError
 from thermalsim.control.registry import controller_spec
-from thermalsim.scenario import CONTROLLER_KINDS, UNCERTAINTY_LEVELS, bundled_scenario_path
+from thermalsim.control.registry import SPECS
+from thermalsim.scenario import UNCERTAINTY_LEVELS, bundled_scenario_path
 
 #: the nominal MPC variant: the paper's comfort bound (occupant heat counted) and no margins
 NOMINAL_MPC_OPTIONS: dict[str, Any] = {"occupant_heat_comfort": "nominal", "comfort_margin_k": 0.0,
@@ -191,8 +192,8 @@ def _strategy(name: str, t: Any, path: str) -> Strategy:
         if k not in allowed:
             raise ConfigError(path, f"{where}.{k}", f"unknown key; allowed: {sorted(allowed)}")
     ctrl = t.get("controller")
-    if ctrl not in CONTROLLER_KINDS:
-        raise ConfigError(path, f"{where}.controller", f"unknown controller {ctrl!r}; known: {list(CONTROLLER_KINDS)}")
+    if not isinstance(ctrl, str) or ctrl not in SPECS:     # the registry as it is now (a controller is its row)
+        raise ConfigError(path, f"{where}.controller", f"unknown controller {ctrl!r}; known: {list(SPECS)}")
     options = t.get("options", {})
     if not isinstance(options, Mapping):
         raise ConfigError(path, f"{where}.options", "must be a table")
