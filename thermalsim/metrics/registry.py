@@ -233,7 +233,11 @@ def expand_keys(spec: KpiSpec, room_ids: Sequence[str], tol_suffixes: Sequence[s
 
 def kpi_table_markdown() -> str:
     """The declared KPIs as a Markdown table (docs/kpis.md quotes it)."""
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")       # a '|' in a description would split the cell
+
     lines = ["| key | unit | what | equation | per day |", "|---|---|---|---|---|"]
     for s in RUN_KPIS:
-        lines.append(f"| `{s.key}` | {s.unit} | {s.description} | {s.equation} | {'yes' if s.per_day else ''} |")
+        lines.append(f"| `{s.key}` | {cell(s.unit)} | {cell(s.description)} | {cell(s.equation)} | "
+                     f"{'yes' if s.per_day else ''} |")
     return "\n".join(lines) + "\n"
