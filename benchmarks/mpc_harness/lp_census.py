@@ -1,7 +1,7 @@
 """Where a recorded day's simplex iterations go: per LP kind of a decision, and per column block
 the basis changes between each LP's start basis and its optimal basis.
 
-    python benchmarks/mpc_harness/lp_census.py DIR [--scp NAME=VALUE ...] [--blocks]
+    python benchmarks/mpc_harness/lp_census.py DIR [--scp NAME=VALUE ...] [--blocks] [--soc]
 
 DIR holds every decision of one day (``make_instances.py --every 1``); the decisions are solved in
 order as the controller solves them (``replay_day.replay``). Every LP is labelled by its place in
@@ -10,6 +10,10 @@ trust-region LP), "tr-later" (trust-region LPs after the first, at a new iterate
 trust-region LP re-solved at the same iterate after a rejected step: only bounds change), "soc"
 (the second-order correction's fixed-flow LP), "polish-final". Per kind: LPs, simplex iterations
 (total and per decision) and HiGHS run CPU.
+
+``--soc``: what each second-order correction changed (the outcome of its step with and without it:
+turned a rejection into an acceptance, gave a better accepted point, improved a step rejected anyway,
+or improved nothing), from the solver's trace ("soc" entries: the ratio before and after).
 
 ``--blocks``: HiGHS's start basis and optimal basis of every LP are read (a diagnostic that costs
 ~1 ms per LP) and, per column block of ``lp.LpLayout`` (T, H, V, u, m, qh, qc, S, w, slacks) and
@@ -23,7 +27,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -42,9 +46,11 @@ def _basic_mask(basis: object, n_cols: int, n_rows: int) -> tuple[np.ndarray, np
     return col[:n_cols] == 1, row[:n_rows] == 1
 
 
-def census(problems: list, options: list[str], blocks: bool) -> tuple[dict, dict, int]:
+def census(problems: list, options: list[str], blocks: bool,
+           soc: Counter | None = None) -> tuple[dict, dict, int]:
     """Solve ``problems`` (one day's decisions, in order) and count per LP kind: (kind -> [LPs, simplex
-    iterations, CPU s of the LP solves], kind -> column block or "rows" -> basic-status changes, decisions)."""
+    iterations, CPU s of the LP solves], kind -> column block or "rows" -> basic-status changes, decisions).
+    ``soc``: if given, the outcome of every second-order correction is counted into it (``soc_outcome``)."""
     opt = parse_options(options)
     total_simplex = 0
     solver: ScpSolver | None = None
@@ -94,6 +100,8 @@ def census(problems: list, options: list[str], blocks: bool) -> tuple[dict, dict
         res = solver.solve(pb, warm, res.lp_points if res is not None else None)
         total_simplex += res.simplex_iterations
         kinds = _label(solver.trace)
+        if soc is not None:
+            soc.update(soc_outcome(e[1], e[2], solver.opt.accept_ratio) for e in solver.trace if e[0] == "soc")
         for kind, (its, cpu, changed) in zip(kinds, log):
             per_kind[kind][0] += 1
             per_kind[kind][1] += its
@@ -123,6 +131,16 @@ def report(per_kind: dict, moves: dict, n_dec: int, blocks: bool) -> None:
                 print(f"{kind:<14}" + "".join(f"{moves[kind].get(n, 0) / n_dec:7.1f}" for n in names))
 
 
+def soc_outcome(ratio_before: float, ratio_after: float, accept_ratio: float) -> str:
+    """What a second-order correction changed, from the step's ratio without and with it."""
+    accepted_before, accepted = ratio_before >= accept_ratio, ratio_after >= accept_ratio
+    if ratio_after == ratio_before:
+        return "no improvement, step " + ("accepted" if accepted else "rejected")
+    if accepted and not accepted_before:
+        return "rejection turned into an acceptance"
+    return "better accepted point" if accepted else "improved, step rejected anyway"
+
+
 def _label(trace: list[tuple]) -> list[str]:
     """The kind of every LP of one decision (module docstring), from ``ScpSolver.trace``: a fixed-flow
     LP followed by a step's "ratio" entry before the next LP is the second-order correction."""
@@ -136,7 +154,7 @@ def _label(trace: list[tuple]) -> list[str]:
             nxt = trace[i + 1] if i + 1 < len(trace) else None
             if not seen_tr:
                 out.append("polish-start")
-            elif nxt is not None and nxt[0] == "ratio":
+            elif nxt is not None and nxt[0] in ("ratio", "soc"):
                 out.append("soc")
             else:
                 out.append("polish-final")
@@ -153,10 +171,16 @@ def main() -> None:
     ap.add_argument("folder")
     ap.add_argument("--scp", nargs="*", default=[])
     ap.add_argument("--blocks", action="store_true", help="basis changes per column block (slower)")
+    ap.add_argument("--soc", action="store_true", help="what the second-order corrections changed")
     args = ap.parse_args()
-    per_kind, moves, n_dec = census(load_day(Path(args.folder)), args.scp, args.blocks)
+    outcomes: Counter = Counter()
+    per_kind, moves, n_dec = census(load_day(Path(args.folder)), args.scp, args.blocks, outcomes if args.soc else None)
     print(f"{n_dec} decisions from {args.folder}; options {args.scp or 'defaults'}")
     report(per_kind, moves, n_dec, args.blocks)
+    if args.soc:
+        print(f"second-order corrections: {sum(outcomes.values())} ({sum(outcomes.values()) / n_dec:.2f} per decision)")
+        for outcome, n in outcomes.most_common():
+            print(f"  {outcome:<40}{n:5d}")
 
 
 if __name__ == "__main__":

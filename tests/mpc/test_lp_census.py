@@ -3,12 +3,14 @@ LP of a decision gets its kind from the solver's trace, and the counts per kind 
 from __future__ import annotations
 
 from mpc_harness import load_instance
-from mpc_harness.lp_census import _label, census
+from collections import Counter
+
+from mpc_harness.lp_census import _label, census, soc_outcome
 
 
 def test_each_lp_of_a_trace_gets_its_kind() -> None:
     trace = [(0, "polish", 5, 0.0, "ok"), (1, "tr", 9, 0.0, "ok"), ("pred", 2.0, 1e-3, 0.125),
-             (2, "polish", 4, 0.0, "ok"), ("ratio", 0.5, 0.1, 0.125),           # a second-order correction
+             (2, "polish", 4, 0.0, "ok"), ("soc", 0.05, 0.5, 0.125), ("ratio", 0.5, 0.1, 0.125),   # a correction
              (3, "tr", 3, 0.0, "ok"), ("pred", 1.0, 1e-3, 0.125), ("ratio", -2.0, 0.1, 0.125),
              (4, "tr-bounds", 1, 0.0, "ok"), ("pred", 0.5, 1e-3, 0.03), ("ratio", 0.9, 0.03, 0.03),
              (5, "tr", 0, 0.0, "ok"), ("pred", 1e-4, 1e-3, 0.06), (6, "polish", 0, 0.0, "ok")]
@@ -26,3 +28,18 @@ def test_the_census_of_two_decisions_counts_every_lp_and_iteration() -> None:
     assert per_kind["polish-start"][0] == 2 and per_kind["tr-first"][0] == 2
     assert sum(v[1] for v in per_kind.values()) > 0
     assert "S" in moves["tr-first"] and "rows" in moves["tr-first"]
+
+
+def test_a_second_order_correction_is_classified_by_its_ratios() -> None:
+    assert soc_outcome(-2.0, 0.4, 0.1) == "rejection turned into an acceptance"
+    assert soc_outcome(0.3, 0.6, 0.1) == "better accepted point"
+    assert soc_outcome(-3.0, -1.0, 0.1) == "improved, step rejected anyway"
+    assert soc_outcome(-1.0, -1.0, 0.1) == "no improvement, step rejected"
+    assert soc_outcome(0.5, 0.5, 0.1) == "no improvement, step accepted"
+
+
+def test_the_census_counts_the_second_order_corrections_of_the_trace() -> None:
+    pb, _ = load_instance("winter-sa-0900-morning")
+    outcomes: Counter = Counter()
+    per_kind, _, _ = census([pb, pb], [], blocks=False, soc=outcomes)
+    assert sum(outcomes.values()) == per_kind.get("soc", [0])[0]      # one outcome per correction LP
