@@ -752,10 +752,13 @@ class ScpSolver:
                 # second-order correction: with the candidate's flows fixed the model is exact, so
                 # re-solve (u, m, S, w) for them and judge that point instead (docs/mpc.md §3 step 4)
                 cand2, pol = polish(cand, np.inf)
+                ratio_before = ratio
                 if pol is not None and cand2.merit < cand.merit:
                     cand, cand_polish = cand2, pol
                     actual = it.merit - cand.merit
                     ratio = actual / predicted
+                if self.trace is not None:         # what the correction changed (lp_census.py --soc)
+                    self.trace.append(("soc", ratio_before, ratio, radius))
             if self.trace is not None:
                 self.trace.append(("ratio", ratio, float(np.max(np.abs(sol["v"] - it.v))), radius))
             if ratio >= o.accept_ratio:
