@@ -66,7 +66,9 @@ def test_move_blocking_lp_equals_the_declared_pyomo_lp(name: str, mode: str | No
 @pytest.mark.parametrize("name", ["winter-sa-0900-morning", "summer-ns-1700-afternoon"])
 def test_move_blocked_plans_hold_every_block_and_stay_near_the_optimum(name: str) -> None:
     pb, warm = load_instance(name)
-    solver = ScpSolver(pb, ScpOptions(block_after_steps=12))
+    # at the tolerance move-blocking was measured with (docs/mpc.md §5.4): with the seventh round's 3e-5 the
+    # blocked scheme stops on winter-sa-0900-morning with a comfort slack of 3.5e-6 K
+    solver = ScpSolver(pb, ScpOptions(block_after_steps=12, tol_rel=1e-5))
     res = solver.solve(pb, warm)
     assert res.status == "ok"
     v_free, s_free = move_blocks(static_data(pb), 12)

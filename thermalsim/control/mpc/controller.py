@@ -223,7 +223,7 @@ class MpcController:
                                            skip_feasible_polish=bool(opts.get("scp_skip_feasible_polish", False)),
                                            stop_on_reject=bool(opts.get("scp_stop_on_reject", False)),
                                            reject_stop_factor=float(opts.get("scp_reject_stop_factor", 3.0)),
-                                           tol_rel=float(opts.get("scp_tol_rel", 1e-5)),
+                                           tol_rel=float(opts.get("scp_tol_rel", 3e-5)),
                                            block_after_steps=int(opts.get("scp_block_after_steps", 0)),
                                            repair_basis=str(opts.get("lp_repair_start_basis", "heater")),
                                            polish_simplex=str(opts.get("lp_polish_simplex", "auto")),

@@ -32,7 +32,7 @@ MPC_OPTIONS: dict[str, str] = {
     "scp_stop_on_reject": "solver 'lp': stop at the first rejected step whose predicted decrease was below "
                           "scp_reject_stop_factor x the stopping tolerance [false]",
     "scp_reject_stop_factor": "solver 'lp': see scp_stop_on_reject [3]",
-    "scp_tol_rel": "solver 'lp': relative stopping tolerance on the predicted decrease (+ 1 Wh) [1e-5]",
+    "scp_tol_rel": "solver 'lp': relative stopping tolerance on the predicted decrease (+ 1 Wh) [3e-5]",
     "scp_block_after_steps": "solver 'lp': move-blocking, flows and heater duty held per clock hour from this step of "
                              "the horizon on (block ends where their bounds change) [0: off]",
     "lp_repair_start_basis": "solver 'lp': make the shifted start basis of a decision's first LPs structurally sound "

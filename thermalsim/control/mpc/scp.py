@@ -61,7 +61,10 @@ class ScpOptions:
     u_scale_k_per_m3_s: float = 20.0   # K of u / m per m^3/s of trust radius
     accept_ratio: float = 0.1
     good_ratio: float = 0.75
-    tol_rel: float = 1e-5              # stop when the predicted decrease < tol_rel * |merit| + tol_abs
+    # stop when the predicted decrease < tol_rel * |merit| + tol_abs. 3e-5 since the seventh round (was 1e-5):
+    # 11 % less MPC CPU on paired closed-loop days, the 12 benchmark days within 0.5 % energy of the baseline
+    # and no more discomfort (docs/mpc.md §5.8); 1e-4 moved SA summer 2016-07-20 further up
+    tol_rel: float = 3e-5
     tol_abs: float = 1e-3              # [kWh] 1 Wh of a 24-h plan: below it a predicted decrease is noise
     time_budget_s: float = 60.0        # wall-clock SAFETY NET per solve [s]; firing is reported
     polish: bool = True                # exact fixed-flow LP at the end
