@@ -197,3 +197,31 @@ def test_the_carried_trust_region_lp_uses_highs_choice_only_where_the_bases_are_
     assert int(solver.highs_by_kind["tr"].getOptionValue("simplex_strategy")[1]) == 1
     with pytest.raises(ValueError, match="carried_tr_simplex"):
         ScpSolver(sa, ScpOptions(carried_tr_simplex="primal"))
+
+
+def _first_lp_kind(solver: ScpSolver, pb, warm, previous_lp) -> str:  # noqa: ANN001
+    solver.trace = []
+    solver.solve(pb, warm, previous_lp)
+    kinds = [e[1] for e in solver.trace if isinstance(e[0], int)]
+    solver.trace = None
+    return kinds[0]
+
+
+def test_the_start_polish_is_left_out_only_where_a_decision_starts_from_repaired_carried_bases() -> None:
+    """Default ``start_polish = "auto"`` (docs/mpc.md §5.8): a decision started from the previous decision's
+    repaired bases (the SPOT heater in the LP) begins with the trust-region LP; a cold start (no previous
+    decision: every recorded instance) and a structure whose bases are not repaired keep the start polish;
+    "always" keeps it everywhere, "carried" leaves it out wherever bases are carried; a bad value is refused."""
+    sa, warm = load_instance("winter-sa-0900-morning")
+    sa.occupant_heat_comfort = "robust"
+    ns, ns_warm = load_instance("winter-ns-1200-midday")
+    for pb, start, options, cold, carried in ((sa, warm, ScpOptions(), "polish", "tr"),
+                                              (sa, warm, ScpOptions(start_polish="always"), "polish", "polish"),
+                                              (ns, ns_warm, ScpOptions(), "polish", "polish"),
+                                              (ns, ns_warm, ScpOptions(start_polish="carried"), "polish", "tr")):
+        solver = ScpSolver(pb, options)
+        first = solver.solve(pb, start)
+        assert _first_lp_kind(solver, pb, start, None) == cold
+        assert _first_lp_kind(solver, pb, shift_plan(first.plan), first.lp_points) == carried
+    with pytest.raises(ValueError, match="start_polish"):
+        ScpSolver(sa, ScpOptions(start_polish="never"))

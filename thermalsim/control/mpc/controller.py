@@ -228,6 +228,7 @@ class MpcController:
                                            repair_basis=str(opts.get("lp_repair_start_basis", "heater")),
                                            polish_simplex=str(opts.get("lp_polish_simplex", "auto")),
                                            carried_tr_simplex=str(opts.get("lp_carried_tr_simplex", "auto")),
+                                           start_polish=str(opts.get("scp_start_polish", "auto")),
                                            alien_start_basis=bool(opts.get("lp_alien_start_basis", True)),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:

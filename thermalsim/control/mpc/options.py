@@ -27,6 +27,9 @@ MPC_OPTIONS: dict[str, str] = {
     "lp_row_margin_k": "solver 'lp': rows by need, comfort/limit rows farther than this from their bounds at the "
                        "linearisation point left out of the LP and checked after it (same optimum value) [0 K: off]",
     "scp_polish_first": "exact fixed-flow LP at the start point first [true]",
+    "scp_start_polish": "solver 'lp': when that start-point LP is solved: 'auto' (not at a decision started from the "
+                        "previous decision's repaired bases: SA in winter), 'always', or 'carried' (not at any decision "
+                        "started from the previous decision's bases) ['auto']",
     "scp_skip_feasible_polish": "solver 'lp': no start-point LP when the warm start already meets every constraint of "
                                 "the true model [false]",
     "scp_stop_on_reject": "solver 'lp': stop at the first rejected step whose predicted decrease was below "
@@ -52,7 +55,7 @@ MPC_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "scp_solver": ("lp", "legacy"), "scp_assembly": ("numpy", "pyomo"), "scp_update": ("direct", "pyomo"),
     "spot_devices": ("season", "both"), "occupant_heat_comfort": ("robust", "nominal"),
     "lp_polish_simplex": ("auto", "dual", "primal"), "lp_repair_start_basis": ("heater", "always", "off"),
-    "lp_carried_tr_simplex": ("auto", "choose", "dual"),
+    "lp_carried_tr_simplex": ("auto", "choose", "dual"), "scp_start_polish": ("auto", "always", "carried"),
 }
 #: numeric options: (type, smallest allowed value)
 MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {

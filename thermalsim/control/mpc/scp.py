@@ -69,6 +69,12 @@ class ScpOptions:
     time_budget_s: float = 60.0        # wall-clock SAFETY NET per solve [s]; firing is reported
     polish: bool = True                # exact fixed-flow LP at the end
     polish_first: bool = True          # exact fixed-flow LP at the start point
+    # when that start LP is solved: "always"; "auto" = not at a decision that starts from the previous
+    # decision's bases where those are repaired (SA in winter: there the first trust-region LP re-optimises
+    # u and S with the flows, and the start LP cost 36 % of the simplex iterations; docs/mpc.md §5.8), so
+    # a cold start (no previous decision, e.g. an instance file) keeps it; "carried" = not at any decision
+    # that starts from the previous decision's bases
+    start_polish: str = "auto"
     # skip that LP when the start point (a warm start) already meets every constraint of the true model
     # (no comfort or room-limit slack, admissible controls): its u and S are then only re-optimised by the
     # trust-region LP that follows, which moves them too (docs/mpc.md §3, measured effect there)
@@ -262,6 +268,11 @@ class ScpSolver:
             raise ValueError(f"ScpOptions.repair_basis must be 'heater', 'always' or 'off', got {self.opt.repair_basis!r}")
         #: the shifted start bases of a decision's first LPs are repaired (LpLayout.repair_basis)
         self.repairs_basis = self.opt.repair_basis == "always" or (self.opt.repair_basis == "heater" and self.layout.heater)
+        if self.opt.start_polish not in ("auto", "always", "carried"):
+            raise ValueError(f"ScpOptions.start_polish must be 'auto', 'always' or 'carried', got {self.opt.start_polish!r}")
+        #: a decision that starts from the previous decision's bases has no start-point LP
+        self.skips_carried_start_polish = self.opt.start_polish == "carried" or (self.opt.start_polish == "auto"
+                                                                                 and self.repairs_basis)
         if self.opt.carried_tr_simplex not in ("auto", "choose", "dual"):
             raise ValueError("ScpOptions.carried_tr_simplex must be 'auto', 'choose' or 'dual', "
                              f"got {self.opt.carried_tr_simplex!r}")
@@ -705,7 +716,8 @@ class ScpSolver:
                 return cand, res
             return at, None
 
-        skip_polish = (o.skip_feasible_polish and warm is not None and it.ev.max_violation <= 1e-9)
+        skip_polish = ((o.skip_feasible_polish and warm is not None and it.ev.max_violation <= 1e-9)
+                       or (self.skips_carried_start_polish and bool(carried)))
         if o.polish_first and not skip_polish:
             stop = guard()
             if stop is None:
