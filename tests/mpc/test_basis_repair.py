@@ -208,17 +208,20 @@ def _first_lp_kind(solver: ScpSolver, pb, warm, previous_lp) -> str:  # noqa: AN
 
 
 def test_the_start_polish_is_left_out_only_where_a_decision_starts_from_repaired_carried_bases() -> None:
-    """Default ``start_polish = "auto"`` (docs/mpc.md §5.8): a decision started from the previous decision's
-    repaired bases (the SPOT heater in the LP) begins with the trust-region LP; a cold start (no previous
-    decision: every recorded instance) and a structure whose bases are not repaired keep the start polish;
-    "always" keeps it everywhere, "carried" leaves it out wherever bases are carried; a bad value is refused."""
+    """Default ``start_polish = "auto"`` (docs/mpc.md §5.8): a winter decision, or one with repaired bases (the
+    SPOT heater in the LP), started from the previous decision's bases begins with the trust-region LP; a cold
+    start (no previous decision: every recorded instance) and a summer decision without repaired bases keep the
+    start polish; "always" keeps it everywhere, "carried" leaves it out wherever bases are carried; a bad value
+    is refused."""
     sa, warm = load_instance("winter-sa-0900-morning")
     sa.occupant_heat_comfort = "robust"
     ns, ns_warm = load_instance("winter-ns-1200-midday")
+    summer, summer_warm = load_instance("summer-ns-1200-midday")
     for pb, start, options, cold, carried in ((sa, warm, ScpOptions(), "polish", "tr"),
                                               (sa, warm, ScpOptions(start_polish="always"), "polish", "polish"),
-                                              (ns, ns_warm, ScpOptions(), "polish", "polish"),
-                                              (ns, ns_warm, ScpOptions(start_polish="carried"), "polish", "tr")):
+                                              (ns, ns_warm, ScpOptions(), "polish", "tr"),
+                                              (summer, summer_warm, ScpOptions(), "polish", "polish"),
+                                              (summer, summer_warm, ScpOptions(start_polish="carried"), "polish", "tr")):
         solver = ScpSolver(pb, options)
         first = solver.solve(pb, start)
         assert _first_lp_kind(solver, pb, start, None) == cold

@@ -28,8 +28,8 @@ MPC_OPTIONS: dict[str, str] = {
                        "linearisation point left out of the LP and checked after it (same optimum value) [0 K: off]",
     "scp_polish_first": "exact fixed-flow LP at the start point first [true]",
     "scp_start_polish": "solver 'lp': when that start-point LP is solved: 'auto' (not at a decision started from the "
-                        "previous decision's repaired bases: SA in winter), 'always', or 'carried' (not at any decision "
-                        "started from the previous decision's bases) ['auto']",
+                        "previous decision's bases in winter or where those are repaired), 'always', or 'carried' (not "
+                        "at any decision started from the previous decision's bases) ['auto']",
     "scp_skip_feasible_polish": "solver 'lp': no start-point LP when the warm start already meets every constraint of "
                                 "the true model [false]",
     "scp_stop_on_reject": "solver 'lp': stop at the first rejected step whose predicted decrease was below "

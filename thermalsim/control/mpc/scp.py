@@ -70,10 +70,11 @@ class ScpOptions:
     polish: bool = True                # exact fixed-flow LP at the end
     polish_first: bool = True          # exact fixed-flow LP at the start point
     # when that start LP is solved: "always"; "auto" = not at a decision that starts from the previous
-    # decision's bases where those are repaired (SA in winter: there the first trust-region LP re-optimises
-    # u and S with the flows, and the start LP cost 36 % of the simplex iterations; docs/mpc.md §5.8), so
-    # a cold start (no previous decision, e.g. an instance file) keeps it; "carried" = not at any decision
-    # that starts from the previous decision's bases
+    # decision's bases in winter (problem season "winter") or where those bases are repaired (the SPOT heater
+    # in the LP): there the first trust-region LP re-optimises u and S with the flows (paired closed-loop
+    # days: MPC CPU -33 % SA winter, -20 % NS winter; in summer NS took 7-29 % more LPs without it;
+    # docs/mpc.md §5.8); a cold start (no previous decision, e.g. an instance file) keeps it; "carried" =
+    # not at any decision that starts from the previous decision's bases
     start_polish: str = "auto"
     # skip that LP when the start point (a warm start) already meets every constraint of the true model
     # (no comfort or room-limit slack, admissible controls): its u and S are then only re-optimised by the
@@ -270,9 +271,6 @@ class ScpSolver:
         self.repairs_basis = self.opt.repair_basis == "always" or (self.opt.repair_basis == "heater" and self.layout.heater)
         if self.opt.start_polish not in ("auto", "always", "carried"):
             raise ValueError(f"ScpOptions.start_polish must be 'auto', 'always' or 'carried', got {self.opt.start_polish!r}")
-        #: a decision that starts from the previous decision's bases has no start-point LP
-        self.skips_carried_start_polish = self.opt.start_polish == "carried" or (self.opt.start_polish == "auto"
-                                                                                 and self.repairs_basis)
         if self.opt.carried_tr_simplex not in ("auto", "choose", "dual"):
             raise ValueError("ScpOptions.carried_tr_simplex must be 'auto', 'choose' or 'dual', "
                              f"got {self.opt.carried_tr_simplex!r}")
@@ -313,6 +311,12 @@ class ScpSolver:
         # rescale every new matrix (~30 % of a warm re-solve here)
         hs.setOptionValue("simplex_scale_strategy", 0)
         return hs
+
+    def skips_carried_start_polish(self, pb: MpcProblem) -> bool:
+        """Whether a decision of ``pb`` that starts from the previous decision's bases has no start-point LP
+        (``ScpOptions.start_polish``)."""
+        mode = self.opt.start_polish
+        return mode == "carried" or (mode == "auto" and (pb.season == "winter" or self.repairs_basis))
 
     def matches(self, problem: MpcProblem) -> bool:
         return self.layout.matches(problem)
@@ -717,7 +721,7 @@ class ScpSolver:
             return at, None
 
         skip_polish = ((o.skip_feasible_polish and warm is not None and it.ev.max_violation <= 1e-9)
-                       or (self.skips_carried_start_polish and bool(carried)))
+                       or (bool(carried) and self.skips_carried_start_polish(pb)))
         if o.polish_first and not skip_polish:
             stop = guard()
             if stop is None:
