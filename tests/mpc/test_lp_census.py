@@ -25,7 +25,8 @@ def test_the_census_of_two_decisions_counts_every_lp_and_iteration() -> None:
     pb.occupant_heat_comfort = "robust"
     per_kind, moves, n = census([pb, pb], [], blocks=True)
     assert n == 2
-    assert per_kind["polish-start"][0] == 2 and per_kind["tr-first"][0] == 2
+    # the second decision starts from the first's (repaired) bases in winter: no start polish (start_polish "auto")
+    assert per_kind["polish-start"][0] == 1 and per_kind["tr-first"][0] == 2
     assert sum(v[1] for v in per_kind.values()) > 0
     assert "S" in moves["tr-first"] and "rows" in moves["tr-first"]
 
