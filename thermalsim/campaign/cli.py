@@ -38,6 +38,27 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples over days (default 2000)")
     r.set_defaults(func=run_report)
 
+    a = sub.add_parser("analyse-errors", help="relate a campaign's erroneous patterns to its robustness "
+                                              "(CSV + Markdown)",
+                       description="For every erroneous run of a campaign folder (or of each campaign folder in "
+                                   "it), recompute the predicted and actual occupancy the run had (no simulation: "
+                                   "from the runs' scenario.toml, else from the plan campaign.json names) and write, "
+                                   "per strategy and error level, the patterns' features (arrival delay, "
+                                   "under-prediction, first occupied hour, flips, data set drawn from), their "
+                                   "correlation with each run's discomfort increase, the features of every "
+                                   "candidate the error window admits, and bootstrap intervals of the robustness "
+                                   "difference between neighbouring levels (docs/results/error-levels.md).")
+    a.add_argument("folder", help="a campaign output folder, or a folder of campaign folders")
+    a.add_argument("--out", help="output folder (default: <folder>/error-levels)")
+    a.add_argument("--campaign", help="campaign TOML the folder was run from, when its run folders do not keep "
+                                      "scenario.toml and campaign.json's source is not on this machine "
+                                      "(default: that source, else the bundled campaign of the same name)")
+    a.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
+    a.add_argument("--draws", type=int, default=2000, help="joint draws of the rooms' predictions per date and "
+                                                           "level for the offline distribution (default 2000)")
+    a.add_argument("--no-progress", action="store_true", help="no progress bar")
+    a.set_defaults(func=run_analyse_errors)
+
     c = sub.add_parser("claims", help="evaluate the paper's claims on a winter and a summer results.csv")
     c.add_argument("winter", help="results.csv of the winter campaign")
     c.add_argument("summer", help="results.csv of the summer campaign")
@@ -141,6 +162,35 @@ def run_report(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else folder / "report"
     index = write_report(campaigns, out, n_boot=args.bootstrap)
     print(f"report {index} ({len(campaigns)} campaign(s): {', '.join(str(p) for p in campaigns)})")
+    return 0
+
+
+def run_analyse_errors(args: argparse.Namespace) -> int:
+    from thermalsim.building import ConfigError
+    from thermalsim.campaign.errors import ErrorAnalysisError, analyse_folder, find_campaign_folders, \
+        markdown_table, write_analysis, LEVEL_COLUMNS
+    from thermalsim.exitcodes import ExitCode
+
+    folder = Path(args.folder)
+    if args.bootstrap < 100 or args.draws < 1:
+        print("error: --bootstrap must be >= 100 and --draws >= 1", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    try:
+        campaigns = find_campaign_folders(folder)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    out = Path(args.out) if args.out else folder / "error-levels"
+    for camp in campaigns:
+        try:
+            res = analyse_folder(camp, campaign_file=args.campaign, n_boot=args.bootstrap, n_draws=args.draws,
+                                 progress=not args.no_progress)
+        except (ErrorAnalysisError, ConfigError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return int(ExitCode.BAD_INPUT)
+        written = write_analysis(res, out)
+        print(f"{camp}: {len(res.runs)} erroneous runs -> {written['markdown']}")
+        print(markdown_table(res.levels, LEVEL_COLUMNS))
     return 0
 
 
