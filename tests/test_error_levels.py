@@ -134,7 +134,7 @@ def test_analyse_errors_on_a_tiny_campaign_matches_the_recorded_predictions(tiny
     assert main(["analyse-errors", str(tiny_campaign), "--out", str(tmp_path / "a"), "--bootstrap", "200",
                  "--draws", "50", "--no-progress"]) == 0
     printed = capsys.readouterr().out
-    assert "| mpc-ns | 20.00 | 4 |" in printed
+    assert "| mpc-ns | 20 | 4 |" in printed
     pats = pd.read_csv(tmp_path / "a" / "winter_error_patterns.csv")
     assert len(pats) == 2 * (1 + 2) * 5                                  # days x (0 % + patterns) x rooms
     assert (pats.loc[pats["error_pct"] == 0, "achieved_error_pct"] == 0).all()
@@ -176,6 +176,9 @@ def test_analyse_errors_without_scenarios_or_results_gives_the_same_tables(tiny_
 
     args = ["--bootstrap", "200", "--draws", "20", "--no-progress"]
     assert main(["analyse-errors", str(tiny_campaign), "--out", str(tmp_path / "full"), *args]) == 0
+    assert main(["analyse-errors", str(tiny_campaign), "--out", str(tmp_path / "again"), *args]) == 0
+    for f in (tmp_path / "full").iterdir():                              # deterministic: seeded draws and bootstrap
+        assert f.read_bytes() == (tmp_path / "again" / f.name).read_bytes(), f.name
     lean = tmp_path / "lean"
     lean.mkdir()
     for f in ("results.csv", "campaign.json"):
@@ -211,3 +214,11 @@ def test_analyse_errors_bad_input_names_the_problem(tiny_campaign, tmp_path, cap
                           'patterns = 2\n', name="other.toml")
     assert main(["analyse-errors", str(lean), "--campaign", str(other), "--out", str(tmp_path / "o")]) == 2
     assert "plan_hash" in capsys.readouterr().err
+
+
+def test_logistic_fit_by_hand():
+    from thermalsim.campaign.errors import logistic_fit
+
+    # at x = 0 one of four fails (p = 1/4: b0 = ln 1/3); at x = 1 three of four (b0 + b1 = ln 3)
+    b0, b1 = logistic_fit(np.array([0, 0, 0, 0, 1, 1, 1, 1.0]), np.array([1, 0, 0, 0, 1, 1, 1, 0.0]))
+    assert b0 == pytest.approx(np.log(1 / 3), abs=1e-4) and b1 == pytest.approx(2 * np.log(3), abs=1e-4)

@@ -234,6 +234,7 @@ class PatternTables:
     zones: pd.DataFrame
     candidates: pd.DataFrame
     draws: pd.DataFrame
+    draw_arrays: dict[tuple[str, float], np.ndarray]    # (date, level) -> zone-uncovered room-h of each draw
 
 
 def _candidate_rows(sp: Any, a_idx: int, levels: Sequence[float], tol: float, date: str, room: str) -> list[dict]:
@@ -304,6 +305,7 @@ def _zone_draw_rows(sp: Any, views: np.ndarray, asg: Any, zones: dict[str, tuple
                 # a generator of its own per (seed, date's day 0, level): reproducible, not the injector's stream
                 rng = selection_rng(sc.seed, 0, f"zone-draws/{mode}", float(e))
                 d = zone_draws(pool.bits, views, actual_by_room, cand, zones, n_draws, rng)
+                row["_draws"] = d
                 row.update({"zone_uncovered_room_h_mean": float(d.mean()),
                             "zone_uncovered_room_h_p90": float(np.percentile(d, 90))})
             rows.append(row)
@@ -372,8 +374,12 @@ def pattern_tables(texts: dict[tuple[str, float, int], str], *, progress: bool =
             if id(sp) not in views:
                 views = {id(sp): controller_views(sp.pool.bits)}       # one pool per campaign: keep the last
             draw_rows += _zone_draw_rows(sp, views[id(sp)], asg, zones, levels_by_date.get(date, []), sc, date, n_draws)
+    arrays = {(r["date"], r["error_pct"]): r.pop("_draws") for r in draw_rows
+              if r["candidates"] == "all" and "_draws" in r}
+    for r in draw_rows:
+        r.pop("_draws", None)
     return PatternTables(pd.DataFrame(rows), pd.DataFrame(zone_rows), pd.DataFrame(cand_rows),
-                         pd.DataFrame(draw_rows))
+                         pd.DataFrame(draw_rows), arrays)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -506,6 +512,44 @@ def draw_summary(draws: pd.DataFrame, zones_used: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+def logistic_fit(x: np.ndarray, y: np.ndarray, iterations: int = 50) -> tuple[float, float]:
+    """(b0, b1) of P(y = 1) = 1 / (1 + exp(-(b0 + b1 x))) by Newton's method (maximum likelihood);
+    a fixed number of iterations, a small ridge keeps a separable sample finite."""
+    X = np.column_stack([np.ones_like(x, dtype=float), np.asarray(x, dtype=float)])
+    y = np.asarray(y, dtype=float)
+    b = np.zeros(2)
+    for _ in range(iterations):
+        p = 1.0 / (1.0 + np.exp(-(X @ b)))
+        grad = X.T @ (y - p) - 1e-6 * b
+        hess = X.T @ (X * (p * (1 - p))[:, None]) + 1e-6 * np.eye(2)
+        b = b + np.linalg.solve(hess, grad)
+    return float(b[0]), float(b[1])
+
+
+def predicted_robustness(runs: pd.DataFrame, arrays: dict[tuple[str, float], np.ndarray],
+                         feature: str = "zone_uncovered_room_h") -> pd.DataFrame:
+    """Per strategy and level: robust % predicted from ``feature`` alone. A logistic model of
+    "run not robust" on the feature is fitted over ALL the strategy's erroneous runs (no level
+    term), then applied (i) to the campaign's own runs and (ii) to the many joint draws per date
+    (:func:`zone_draws`), i.e. to the error model's distribution rather than to 15 patterns.
+    If the feature is the mechanism, (ii) follows the measured robust % across levels."""
+    out = []
+    for strat, g in runs.groupby("strategy", sort=True):
+        ok = np.isfinite(g[feature].to_numpy(float))
+        if ok.sum() < 3 or g["robust"].all() or not g["robust"].any():
+            continue
+        b0, b1 = logistic_fit(g.loc[ok, feature].to_numpy(float), (~g.loc[ok, "robust"]).to_numpy(float))
+        p_ok = lambda x: 100.0 * float(np.mean(1.0 - 1.0 / (1.0 + np.exp(-(b0 + b1 * np.asarray(x))))))  # noqa: E731
+        for e, ge in g.groupby("error_pct"):
+            dates = sorted(set(ge["date"]))
+            draws = [p_ok(arrays[(d, float(e))]) for d in dates if (d, float(e)) in arrays]
+            out.append({"strategy": strat, "error_pct": float(e), "robust_pct": 100.0 * float(ge["robust"].mean()),
+                        "predicted_campaign_pct": p_ok(ge[feature].to_numpy(float)),
+                        "predicted_draws_pct": float(np.mean(draws)) if draws else float("nan"),
+                        "n_dates_drawn": len(draws), "b0": b0, "b1_per_room_h": b1})
+    return pd.DataFrame(out)
+
+
 def candidate_summary(cands: pd.DataFrame) -> pd.DataFrame:
     """Per level: the mean over the campaign's (date, room) actual strings of the mean feature
     over every candidate of the window - the expected features of one injector draw."""
@@ -577,6 +621,7 @@ class ErrorAnalysis:
     candidate_levels: pd.DataFrame
     draws: pd.DataFrame
     draw_levels: pd.DataFrame
+    predicted: pd.DataFrame
     families: pd.DataFrame
     differences: pd.DataFrame
 
@@ -608,7 +653,7 @@ def analyse_folder(folder: Path, *, campaign_file: str | None = None, n_boot: in
     if not complete:
         log.warning("%s: no results.csv (sweep not finished): %d finished runs analysed", folder, len(table))
     return ErrorAnalysis(name, complete, pt.rooms, pt.zones, pt.candidates, runs, room_runs, levels, candidate_summary(pt.candidates),
-                         pt.draws, draw_summary(pt.draws, pt.zones),
+                         pt.draws, draw_summary(pt.draws, pt.zones), predicted_robustness(runs, pt.draw_arrays),
                          family_summary(room_runs), pd.DataFrame(diffs))
 
 
@@ -626,8 +671,9 @@ def markdown_table(frame: pd.DataFrame, columns: Sequence[tuple[str, str]], nd: 
     """A Markdown table of ``frame``'s ``(column, header)`` pairs; absent columns left out."""
     cols = [(c, h) for c, h in columns if c in frame]
     lines = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in frame.iterrows():
-        lines.append("| " + " | ".join(_fmt(r[c], nd) for c, _ in cols) + " |")
+    for r in frame.to_dict("records"):            # per-column types kept (iterrows would make ints floats)
+        lines.append("| " + " | ".join(f"{r[c]:g}" if c in ("error_pct", "level_a", "level_b") else _fmt(r[c], nd)
+                                       for c, _ in cols) + " |")
     return "\n".join(lines)
 
 
@@ -652,6 +698,10 @@ DRAW_COLUMNS: tuple[tuple[str, str], ...] = (
     ("zone_uncovered_room_h_mean", "zone uncovered, mean [room-h]"), ("zone_uncovered_room_h_p90", "90th pct"),
     ("campaign_patterns_mean", "campaign's 15 patterns [room-h]"),
     ("n_dates_without_candidates", "dates without candidates"))
+PREDICTED_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("strategy", "strategy"), ("error_pct", "error %"), ("robust_pct", "robust % (campaign)"),
+    ("predicted_campaign_pct", "predicted, campaign's patterns"), ("predicted_draws_pct", "predicted, many draws"),
+    ("n_dates_drawn", "dates"))
 DIFF_COLUMNS: tuple[tuple[str, str], ...] = (
     ("strategy", "strategy"), ("level_a", "a %"), ("level_b", "b %"), ("robust_a_pct", "robust a"),
     ("robust_b_pct", "robust b"), ("diff_pp", "b − a [pp]"), ("ci_days_low", "95 % CI days: low"),
@@ -682,6 +732,10 @@ def analysis_markdown(res: ErrorAnalysis) -> str:
         "Each draw picks one candidate per room uniformly from its window, as the injector does; 'same data set': "
         "only candidates of the actual string's own data set (closer to the paper's pool of one population).",
         markdown_table(res.draw_levels, DRAW_COLUMNS),
+        "## Robustness predicted from the zone-uncovered time alone",
+        "A logistic model of 'not robust' on the run's zone-uncovered room-hours, fitted over all levels together "
+        "(no level term), applied to the campaign's runs and to the many joint draws per date above.",
+        markdown_table(res.predicted, PREDICTED_COLUMNS, nd=1),
         "## Robustness between neighbouring levels (bootstrap, 95 %)",
         markdown_table(res.differences, DIFF_COLUMNS, nd=1),
         "## Discomfort increase by data set of the actual and of the predicted string",
@@ -697,7 +751,8 @@ def write_analysis(res: ErrorAnalysis, out_dir: Path) -> dict[str, Path]:
     for name, frame in (("patterns", res.rooms), ("zones", res.zones), ("candidates", res.candidates), ("runs", res.runs),
                         ("room_runs", res.room_runs), ("levels", res.levels),
                         ("candidate_levels", res.candidate_levels), ("draws", res.draws),
-                        ("draw_levels", res.draw_levels), ("families", res.families),
+                        ("draw_levels", res.draw_levels), ("predicted_robustness", res.predicted),
+                        ("families", res.families),
                         ("level_differences", res.differences)):
         p = out / f"{res.name}_error_{name}.csv"
         with atomic_path(p) as tmp:
