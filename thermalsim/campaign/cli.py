@@ -44,10 +44,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                    "it), recompute the predicted and actual occupancy the run had (no simulation: "
                                    "from the runs' scenario.toml, else from the plan campaign.json names) and write, "
                                    "per strategy and error level, the patterns' features (arrival delay, "
-                                   "under-prediction, first occupied hour, flips, data set drawn from), their "
-                                   "correlation with each run's discomfort increase, the features of every "
-                                   "candidate the error window admits, and bootstrap intervals of the robustness "
-                                   "difference between neighbouring levels (docs/results/error-levels.md).")
+                                   "under/over-prediction, first occupied hour, flips, the occupied time no room "
+                                   "of a zone is predicted occupied, the data set a prediction was drawn from), "
+                                   "their correlation with each run's discomfort increase, the features of every "
+                                   "candidate the error window admits and of many joint draws per level, a "
+                                   "robustness predicted from the zone feature, and bootstrap intervals of the "
+                                   "robustness difference between neighbouring levels (docs/campaigns.md). A sweep "
+                                   "still running is read from its finished run folders, read-only.")
     a.add_argument("folder", help="a campaign output folder, or a folder of campaign folders")
     a.add_argument("--out", help="output folder (default: <folder>/error-levels)")
     a.add_argument("--campaign", help="campaign TOML the folder was run from, when its run folders do not keep "

@@ -19,6 +19,8 @@ difference in robustness with bootstrap intervals over days and over days and pa
 """
 from __future__ import annotations
 
+import datetime as dt
+import hashlib
 import json
 import logging
 import math
@@ -75,13 +77,12 @@ def parse_run_key(key: str) -> tuple[str, str, float, int, str] | None:
     if len(parts) not in (4, 5) or not parts[2].startswith("e") or not parts[3].startswith("p"):
         return None
     try:
-        dt_date = parts[0]
-        __import__("datetime").date.fromisoformat(dt_date)
+        dt.date.fromisoformat(parts[0])
         e, pat = float(parts[2][1:]), int(parts[3][1:])
     except ValueError:
         return None
     weather = parts[4][1:] if len(parts) == 5 and parts[4].startswith("w") else "none"
-    return dt_date, parts[1], e, pat, weather
+    return parts[0], parts[1], e, pat, weather
 
 
 def runs_table(folder: Path) -> pd.DataFrame:
@@ -145,7 +146,7 @@ def _forecast_strategies(table: pd.DataFrame, manifest: dict[str, Any]) -> list[
 
 
 def _plan_hash(keys: Iterable[str]) -> str:
-    import hashlib
+    """campaign.json's plan_hash of a plan's run keys (thermalsim.campaign.plan.Campaign.manifest)."""
     return hashlib.sha256(json.dumps(list(keys)).encode()).hexdigest()[:12]
 
 
@@ -198,8 +199,6 @@ def scenario_texts(folder: Path, table: pd.DataFrame, manifest: dict[str, Any], 
             out[k] = p.read_text(encoding="utf-8")
     missing = [k for k in wanted if k not in out]
     if missing:
-        import datetime as dt
-
         from thermalsim.campaign.plan import RunSpec
         from thermalsim.scenario import scenario_from_text
         c = _campaign_for(folder, manifest, campaign_file)
@@ -588,7 +587,7 @@ def level_difference(runs: pd.DataFrame, strategy: str, level_a: float, level_b:
         tot = 0.0
         for i in idx[b]:
             xa, xb = per[(dates[i], level_a)], per[(dates[i], level_b)]
-            tot += rb_mean(rng, xb) - rb_mean(rng, xa)
+            tot += _resampled_mean(rng, xb) - _resampled_mean(rng, xa)
         both[b] = 100.0 * tot / n
     lo_d, hi_d = np.percentile(days_draws, [2.5, 97.5])
     lo_b, hi_b = np.percentile(both, [2.5, 97.5])
@@ -600,7 +599,7 @@ def level_difference(runs: pd.DataFrame, strategy: str, level_a: float, level_b:
             "days_equal": int((diff == 0).sum())}
 
 
-def rb_mean(rng: np.random.Generator, x: np.ndarray) -> float:
+def _resampled_mean(rng: np.random.Generator, x: np.ndarray) -> float:
     """Mean of a resample with replacement of ``x`` (a day's robust flags at one level)."""
     return float(x[rng.integers(0, x.size, size=x.size)].mean()) if x.size else float("nan")
 
