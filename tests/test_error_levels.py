@@ -222,3 +222,29 @@ def test_logistic_fit_by_hand():
     # at x = 0 one of four fails (p = 1/4: b0 = ln 1/3); at x = 1 three of four (b0 + b1 = ln 3)
     b0, b1 = logistic_fit(np.array([0, 0, 0, 0, 1, 1, 1, 1.0]), np.array([1, 0, 0, 0, 1, 1, 1, 0.0]))
     assert b0 == pytest.approx(np.log(1 / 3), abs=1e-4) and b1 == pytest.approx(2 * np.log(3), abs=1e-4)
+
+
+def test_intervention_edits_by_hand():
+    """tools/error_level_intervention.py: each edit removes exactly the error it names."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "error_level_intervention", Path(__file__).parent.parent / "tools" / "error_level_intervention.py")
+    tool = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(tool)
+    a, p = _day((8, 17)), _day((9, 12), (13, 16), (17, 18))
+    assert (tool.EDITS["no-under"](a, p) == (a | p)).all()
+    arrival = tool.EDITS["arrival"](a, p)              # 08-09 filled, the lunch gap and 16-17 kept
+    assert (arrival == _day((8, 12), (13, 16), (17, 18))).all()
+    departure = tool.EDITS["departure"](a, p)          # p's last occupied sample is 18:00: nothing to fill
+    assert (departure == p).all()
+    assert (tool.EDITS["departure"](a, _day((9, 15))) == _day((9, 17))).all()
+    assert (tool.EDITS["no-over"](a, p) == _day((9, 12), (13, 16))).all()
+    # zone: A occupied 08-10 predicted 09-10; B occupied 08-10 predicted empty -> 08-09 uncovered for both
+    act = {"A": _day((8, 10)), "B": _day((8, 10))}
+    pred = {"A": _day((9, 10)), "B": np.zeros(SAMPLES_PER_DAY, dtype=np.uint8)}
+    cover = tool._zone_cover(act, pred, {"z": ("A", "B")})
+    assert (cover["A"] == _day((8, 10))).all() and (cover["B"] == _day((8, 9))).all()
+    only = tool._zone_only(act, pred, {"z": ("A", "B")})
+    assert (only["A"] == _day((9, 10))).all() and (only["B"] == _day((9, 10))).all()
