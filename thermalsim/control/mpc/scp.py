@@ -61,11 +61,21 @@ class ScpOptions:
     u_scale_k_per_m3_s: float = 20.0   # K of u / m per m^3/s of trust radius
     accept_ratio: float = 0.1
     good_ratio: float = 0.75
-    tol_rel: float = 1e-5              # stop when the predicted decrease < tol_rel * |merit| + tol_abs
+    # stop when the predicted decrease < tol_rel * |merit| + tol_abs. 3e-5 since the seventh round (was 1e-5):
+    # 11 % less MPC CPU on paired closed-loop days, the 12 benchmark days within 0.5 % energy of the baseline
+    # and no more discomfort (docs/mpc.md §5.8); 1e-4 moved SA summer 2016-07-20 further up
+    tol_rel: float = 3e-5
     tol_abs: float = 1e-3              # [kWh] 1 Wh of a 24-h plan: below it a predicted decrease is noise
     time_budget_s: float = 60.0        # wall-clock SAFETY NET per solve [s]; firing is reported
     polish: bool = True                # exact fixed-flow LP at the end
     polish_first: bool = True          # exact fixed-flow LP at the start point
+    # when that start LP is solved: "always"; "auto" = not at a decision that starts from the previous
+    # decision's bases in winter (problem season "winter") or where those bases are repaired (the SPOT heater
+    # in the LP): there the first trust-region LP re-optimises u and S with the flows (paired closed-loop
+    # days: MPC CPU -33 % SA winter, -20 % NS winter; in summer NS took 7-29 % more LPs without it;
+    # docs/mpc.md §5.8); a cold start (no previous decision, e.g. an instance file) keeps it; "carried" =
+    # not at any decision that starts from the previous decision's bases
+    start_polish: str = "auto"
     # skip that LP when the start point (a warm start) already meets every constraint of the true model
     # (no comfort or room-limit slack, admissible controls): its u and S are then only re-optimised by the
     # trust-region LP that follows, which moves them too (docs/mpc.md §3, measured effect there)
@@ -259,6 +269,8 @@ class ScpSolver:
             raise ValueError(f"ScpOptions.repair_basis must be 'heater', 'always' or 'off', got {self.opt.repair_basis!r}")
         #: the shifted start bases of a decision's first LPs are repaired (LpLayout.repair_basis)
         self.repairs_basis = self.opt.repair_basis == "always" or (self.opt.repair_basis == "heater" and self.layout.heater)
+        if self.opt.start_polish not in ("auto", "always", "carried"):
+            raise ValueError(f"ScpOptions.start_polish must be 'auto', 'always' or 'carried', got {self.opt.start_polish!r}")
         if self.opt.carried_tr_simplex not in ("auto", "choose", "dual"):
             raise ValueError("ScpOptions.carried_tr_simplex must be 'auto', 'choose' or 'dual', "
                              f"got {self.opt.carried_tr_simplex!r}")
@@ -299,6 +311,12 @@ class ScpSolver:
         # rescale every new matrix (~30 % of a warm re-solve here)
         hs.setOptionValue("simplex_scale_strategy", 0)
         return hs
+
+    def skips_carried_start_polish(self, pb: MpcProblem) -> bool:
+        """Whether a decision of ``pb`` that starts from the previous decision's bases has no start-point LP
+        (``ScpOptions.start_polish``)."""
+        mode = self.opt.start_polish
+        return mode == "carried" or (mode == "auto" and (pb.season == "winter" or self.repairs_basis))
 
     def matches(self, problem: MpcProblem) -> bool:
         return self.layout.matches(problem)
@@ -702,7 +720,8 @@ class ScpSolver:
                 return cand, res
             return at, None
 
-        skip_polish = (o.skip_feasible_polish and warm is not None and it.ev.max_violation <= 1e-9)
+        skip_polish = ((o.skip_feasible_polish and warm is not None and it.ev.max_violation <= 1e-9)
+                       or (bool(carried) and self.skips_carried_start_polish(pb)))
         if o.polish_first and not skip_polish:
             stop = guard()
             if stop is None:
@@ -752,10 +771,13 @@ class ScpSolver:
                 # second-order correction: with the candidate's flows fixed the model is exact, so
                 # re-solve (u, m, S, w) for them and judge that point instead (docs/mpc.md §3 step 4)
                 cand2, pol = polish(cand, np.inf)
+                ratio_before = ratio
                 if pol is not None and cand2.merit < cand.merit:
                     cand, cand_polish = cand2, pol
                     actual = it.merit - cand.merit
                     ratio = actual / predicted
+                if self.trace is not None:         # what the correction changed (lp_census.py --soc)
+                    self.trace.append(("soc", ratio_before, ratio, radius))
             if self.trace is not None:
                 self.trace.append(("ratio", ratio, float(np.max(np.abs(sol["v"] - it.v))), radius))
             if ratio >= o.accept_ratio:
