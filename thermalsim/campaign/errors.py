@@ -32,6 +32,7 @@ import numpy as np
 import pandas as pd
 
 from thermalsim.campaign.analysis import DISC, DISC_TOL_PP, ENERGY, ENERGY_TOL_KWH
+from thermalsim.campaign.plan import parse_run_key
 from thermalsim.metrics.kpis import within_limits
 from thermalsim.occupancy.features import FEATURE_UNITS, ZONE_FEATURE_UNITS, pattern_features, source_family, \
     zone_features
@@ -68,21 +69,6 @@ def find_campaign_folders(folder: Path) -> list[Path]:
         raise ErrorAnalysisError(f"{folder}: no campaign folder here or in a sub-folder (results.csv, or campaign.json "
                                  "and runs/ of a sweep still running)")
     return found
-
-
-def parse_run_key(key: str) -> tuple[str, str, float, int, str] | None:
-    """``2016-01-04_mpc-ns_e15_p3[_wlow]`` -> (date, strategy, error %, pattern, weather level);
-    None if ``key`` is not a campaign run key (plan.RunSpec.key)."""
-    parts = key.split("_")
-    if len(parts) not in (4, 5) or not parts[2].startswith("e") or not parts[3].startswith("p"):
-        return None
-    try:
-        dt.date.fromisoformat(parts[0])
-        e, pat = float(parts[2][1:]), int(parts[3][1:])
-    except ValueError:
-        return None
-    weather = parts[4][1:] if len(parts) == 5 and parts[4].startswith("w") else "none"
-    return parts[0], parts[1], e, pat, weather
 
 
 def runs_table(folder: Path) -> pd.DataFrame:

@@ -92,6 +92,21 @@ class RunSpec:
         return not self.source or self.source == self.key
 
 
+def parse_run_key(key: str) -> tuple[str, str, float, int, str] | None:
+    """``2016-01-04_mpc-ns_e15_p3[_wlow]`` -> (date, strategy, error %, pattern, weather level);
+    None if ``key`` is not a campaign run key (the inverse of RunSpec.key)."""
+    parts = key.split("_")
+    if len(parts) not in (4, 5) or not parts[2].startswith("e") or not parts[3].startswith("p"):
+        return None
+    try:
+        dt.date.fromisoformat(parts[0])
+        e, pat = float(parts[2][1:]), int(parts[3][1:])
+    except ValueError:
+        return None
+    weather = parts[4][1:] if len(parts) == 5 and parts[4].startswith("w") else "none"
+    return parts[0], parts[1], e, pat, weather
+
+
 @dataclass(frozen=True)
 class Campaign:
     path: str
