@@ -68,7 +68,7 @@ def census(problems: list, options: list[str], blocks: bool,
             original = solver._solve_lp
             log: list[tuple[int, float, dict[str, int]]] = []
 
-            def traced(hs, lp, row_keep, x, basis, *, bounds_only=False, keep_duals=False,  # noqa: ANN001
+            def traced(hs, lp, row_keep, x, basis, *, bounds_only=False, keep_duals=False, repaired=False,  # noqa: ANN001
                        _orig=original, _log=log, _lay=lay, _block_of=block_of):
                 before = None
                 if blocks:
@@ -81,7 +81,7 @@ def census(problems: list, options: list[str], blocks: bool,
                     if bounds_only:
                         before = _basic_mask(hs.getBasis(), _lay.n_cols, _lay.n_rows)
                 c0 = time.process_time()
-                out = _orig(hs, lp, row_keep, x, basis, bounds_only=bounds_only, keep_duals=keep_duals)
+                out = _orig(hs, lp, row_keep, x, basis, bounds_only=bounds_only, keep_duals=keep_duals, repaired=repaired)
                 cpu = time.process_time() - c0
                 changed: dict[str, int] = {}
                 if blocks and before is not None and out[0].ok and row_keep.all():

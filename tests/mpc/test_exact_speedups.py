@@ -63,8 +63,8 @@ def test_interval_map_with_precomputed_flow_free_terms_is_the_same_map(single_re
 
 def test_alien_start_basis_option_only_changes_how_a_consistent_basis_reaches_highs() -> None:
     """A decision solved from the previous decision's shifted, repaired bases (SA in winter: one basic
-    variable per row by construction): with the default every such basis is passed as alien, with the
-    option false none is, and both reach a plan of the same quality."""
+    variable per row by construction): with the option true every such basis is passed as alien, with
+    false none is, and both reach a plan of the same quality."""
     pb, warm = load_instance("winter-sa-0900-morning")
     out = {}
     for alien in (True, False):
@@ -77,3 +77,34 @@ def test_alien_start_basis_option_only_changes_how_a_consistent_basis_reaches_hi
     assert out[True][1] >= 1 and out[False][1] == 0
     j_alien, j_plain = out[True][0].evaluation.objective, out[False][0].evaluation.objective
     assert abs(j_plain - j_alien) <= 5e-3 * abs(j_alien)
+
+
+def test_only_the_repaired_start_bases_reach_highs_as_they_are_by_default() -> None:
+    """Default ``alien_start_basis = "unrepaired"``: a decision started from the previous decision's bases passes
+    the shifted bases that ``repair_basis`` made one-basic-variable-per-row (SA in winter) to HiGHS as they are,
+    and every other start basis (SA in summer: shifted, not repaired) as alien; a bad value is refused."""
+    counts = {}
+    for name in ("winter-sa-0900-morning", "summer-sa-1200-midday"):
+        pb, warm = load_instance(name)
+        solver = ScpSolver(pb)
+        assert solver.opt.alien_start_basis == "unrepaired"
+        first = solver.solve(pb, warm)
+        seen: list[bool] = []
+        original = solver._basis
+
+        def spy(col, row, repaired=False, _seen=seen, _orig=original):  # noqa: ANN001, ANN202 - records each basis
+            b = _orig(col, row, repaired)
+            _seen.append(bool(b.alien))
+            return b
+
+        solver._basis = spy  # type: ignore[method-assign]
+        second = solver.solve(pb, shift_plan(first.plan), first.lp_points)
+        assert second.status == "ok" and seen
+        counts[name] = (solver.repairs_basis, seen)
+    repaired, seen = counts["winter-sa-0900-morning"]
+    assert repaired and not any(seen)              # the carried, repaired bases: not alien
+    repaired, seen = counts["summer-sa-1200-midday"]
+    assert not repaired and all(seen)              # shifted but not repaired: alien, as before
+    pb, _ = load_instance("winter-sa-0900-morning")
+    with pytest.raises(ValueError, match="alien_start_basis"):
+        ScpSolver(pb, ScpOptions(alien_start_basis="never"))

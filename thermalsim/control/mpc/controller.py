@@ -118,6 +118,13 @@ def problem_from_observation(ctx: ControllerContext, obs: Observation, *, spot_a
     )
 
 
+def _alien_option(value: object) -> bool | str:
+    """``lp_alien_start_basis``: true, false or "unrepaired" (docs/mpc.md §7)."""
+    if isinstance(value, bool) or value == "unrepaired":
+        return value  # type: ignore[return-value]  # a bool or the one accepted name
+    raise ValueError(f"option lp_alien_start_basis must be true, false or 'unrepaired', got {value!r}")
+
+
 def shift_plan(plan: Plan, steps: int = 1) -> Plan:
     """The plan moved ``steps`` intervals forward, the last interval repeated (warm start)."""
     def sh(a: np.ndarray | None) -> Any:
@@ -229,7 +236,8 @@ class MpcController:
                                            polish_simplex=str(opts.get("lp_polish_simplex", "auto")),
                                            carried_tr_simplex=str(opts.get("lp_carried_tr_simplex", "auto")),
                                            start_polish=str(opts.get("scp_start_polish", "auto")),
-                                           alien_start_basis=bool(opts.get("lp_alien_start_basis", True)),
+                                           alien_start_basis=_alien_option(opts.get("lp_alien_start_basis", "unrepaired")),
+                                           drop_free_rows=str(opts.get("lp_drop_free_rows", "fan")),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:
             from thermalsim.control.mpc.scp_legacy import ScpOptions as LegacyOptions

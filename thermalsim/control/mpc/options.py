@@ -41,13 +41,19 @@ MPC_OPTIONS: dict[str, str] = {
     "lp_repair_start_basis": "solver 'lp': make the shifted start basis of a decision's first LPs structurally sound "
                              "(one basic variable per row, fixed columns nonbasic, no empty rows) before HiGHS: "
                              "'heater' (when the SPOT heater is in the LP), 'always' or 'off' ['heater']",
-    "lp_alien_start_basis": "solver 'lp': pass every start basis built from status codes to HiGHS as alien (factorised "
-                            "and completed in setBasis), not only those without one basic variable per row [false]",
+    "lp_alien_start_basis": "solver 'lp': which start bases built from status codes HiGHS gets as alien (factorised "
+                            "and completed in setBasis): 'unrepaired' (all but the shifted bases lp_repair_start_basis "
+                            "made one-basic-variable-per-row), true (every one) or false (only those without one basic "
+                            "variable per row) ['unrepaired']",
     "lp_carried_tr_simplex": "solver 'lp': simplex of a decision's first trust-region LP (started from the previous "
                              "decision's basis shifted): 'auto' (HiGHS's choice, primal from a primal-feasible start, "
                              "where the shifted bases are repaired; else dual), 'choose' or 'dual' ['auto']",
     "lp_polish_simplex": "solver 'lp': simplex of the fixed-flow LP, 'auto' (primal with the SPOT heater in the LP and "
                          "an unrepaired start basis, else dual), 'dual' or 'primal' ['auto']",
+    "lp_drop_free_rows": "solver 'lp': at a decision started from the previous decision's bases, hand HiGHS only the "
+                         "rows with a finite bound (a free row, e.g. the comfort row of an unoccupied interval, "
+                         "constrains nothing: the same LP optimum value): 'fan' (where the SPOT fan is in the LP), "
+                         "'all' or 'off' ['fan']",
 }
 
 #: options whose value is one of a few names
@@ -56,6 +62,7 @@ MPC_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
     "spot_devices": ("season", "both"), "occupant_heat_comfort": ("robust", "nominal"),
     "lp_polish_simplex": ("auto", "dual", "primal"), "lp_repair_start_basis": ("heater", "always", "off"),
     "lp_carried_tr_simplex": ("auto", "choose", "dual"), "scp_start_polish": ("auto", "always", "carried"),
+    "lp_drop_free_rows": ("fan", "all", "off"),
 }
 #: numeric options: (type, smallest allowed value)
 MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {
@@ -79,8 +86,9 @@ def mpc_option_error(name: str, value: object) -> str | None:
             return f"must be {'an integer' if kind is int else 'a number'}, got {value!r}"
         if value < smallest:  # type: ignore[operator]   # a number: checked just above
             return f"must be >= {smallest}, got {value!r}"
-    if name in ("spot_only_occupied", "scp_polish_first", "scp_skip_feasible_polish", "scp_stop_on_reject",
-                "lp_alien_start_basis") \
+    if name == "lp_alien_start_basis" and not (isinstance(value, bool) or value == "unrepaired"):
+        return f"must be true, false or 'unrepaired', got {value!r}"
+    if name in ("spot_only_occupied", "scp_polish_first", "scp_skip_feasible_polish", "scp_stop_on_reject") \
             and not isinstance(value, bool):
         return f"must be true or false, got {value!r}"
     if name == "model_params" and not isinstance(value, dict):

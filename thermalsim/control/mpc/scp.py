@@ -119,10 +119,12 @@ class ScpOptions:
     # decision on the benchmark days, the same energy to the printed digits; docs/mpc.md §3, §5.5),
     # "always", "off"
     repair_basis: str = "heater"
-    # pass every start basis built from status codes as alien (HiGHS factorises it in setBasis); false: only
-    # those without exactly one basic variable per row (the same plans on the 12 benchmark days, ~8 % less
-    # MPC CPU; docs/mpc.md §3, §8)
-    alien_start_basis: bool = True
+    # which start bases built from status codes HiGHS gets as alien (it factorises and completes them in setBasis):
+    # "unrepaired" = all but those made one-basic-variable-per-row by ``repair_basis`` (the repair is what makes
+    # HiGHS's completion unnecessary; SA in winter since round 8: 91-123 -> 90-116 simplex iterations per decision,
+    # MPC CPU -10 % on paired closed-loop days, docs/mpc.md §5.9); True = every one (before round 8); False = only
+    # those without exactly one basic variable per row (docs/mpc.md §5.6: moves three summer days)
+    alien_start_basis: bool | str = "unrepaired"
     # simplex of a decision's first trust-region LP, the one started from the previous decision's basis shifted:
     # "choose" = HiGHS's own choice (simplex_strategy 0: the primal simplex when that start basis is primal feasible,
     # else the dual), "dual", or "auto" = "choose" where the shifted start bases are repaired (SA in winter), else
@@ -131,6 +133,15 @@ class ScpOptions:
     # with dual phase 1, which loses the primal feasibility: 63.7-76.2 -> 36.4-58.2 simplex iterations for that LP on
     # the three SA winter benchmark days (docs/mpc.md §5.7)
     carried_tr_simplex: str = "auto"
+    # at a decision started from the previous decision's bases, hand HiGHS only the rows with a finite bound, without
+    # the slack columns of the others (LpLayout.restrict): a free row (a comfort row of a predicted-unoccupied interval,
+    # a hold row at a block start) constrains nothing and its slack enters no other row at a cost >= 0, so the LP and its
+    # optimum value are the same (HiGHS may return another optimal vertex where it is not unique). "fan" = where the
+    # SPOT fan is in the LP (SA in summer: its comfort rows are per interval, 1,832 of 2,880 of them free at a typical
+    # decision, a third of all rows; MPC CPU -25 to -35 % on the summer benchmark days), "all" (every structure; SA
+    # in winter took 112 -> 157 simplex iterations per decision), "off". A cold decision (no previous bases: a run's
+    # first, every recorded instance) always gets every row (docs/mpc.md §3, §5.9)
+    drop_free_rows: str = "fan"
 
 
 @dataclass
@@ -274,6 +285,13 @@ class ScpSolver:
         if self.opt.carried_tr_simplex not in ("auto", "choose", "dual"):
             raise ValueError("ScpOptions.carried_tr_simplex must be 'auto', 'choose' or 'dual', "
                              f"got {self.opt.carried_tr_simplex!r}")
+        if self.opt.alien_start_basis not in (True, False, "unrepaired"):
+            raise ValueError("ScpOptions.alien_start_basis must be True, False or 'unrepaired', "
+                             f"got {self.opt.alien_start_basis!r}")
+        if self.opt.drop_free_rows not in ("fan", "all", "off"):
+            raise ValueError(f"ScpOptions.drop_free_rows must be 'fan', 'all' or 'off', got {self.opt.drop_free_rows!r}")
+        #: at a decision started from carried bases HiGHS gets only the rows with a finite bound (ScpOptions.drop_free_rows)
+        self.drops_free_rows = self.opt.drop_free_rows == "all" or (self.opt.drop_free_rows == "fan" and self.layout.fan)
         #: a decision's first trust-region LP, from the carried basis, by HiGHS's choice of simplex (primal if feasible)
         self.choose_carried_tr = self.opt.carried_tr_simplex == "choose" or (self.opt.carried_tr_simplex == "auto"
                                                                              and self.repairs_basis)
@@ -494,10 +512,11 @@ class ScpSolver:
 
     def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, x: LpNumbers,
                   basis: object | tuple[np.ndarray, np.ndarray] | None, *, bounds_only: bool = False,
-                  keep_duals: bool = False) -> tuple[LpSolution, np.ndarray, np.ndarray]:
+                  keep_duals: bool = False, repaired: bool = False) -> tuple[LpSolution, np.ndarray, np.ndarray]:
         """Solve ``lp`` with the rows ``row_keep`` in ``hs`` from ``basis`` (a HiGHS basis of that
         restricted LP, full status codes, or None: the slack basis, or with ``bounds_only`` the basis
-        in ``hs``, whose model is ``lp`` at the same rows but for the flow, u and m bounds).
+        in ``hs``, whose model is ``lp`` at the same rows but for the flow, u and m bounds);
+        ``repaired``: the status codes are a basis made sound by ``LpLayout.repair_basis``.
 
         Rows by need: if the solution violates a dropped row (by more than 1e-9), that row and every
         dropped row within the margin at the solution are added and the LP is solved again from the
@@ -524,7 +543,7 @@ class ScpSolver:
                              sub.col_cost, sub.col_lower, sub.col_upper, sub.row_lower, sub.row_upper,
                              sub.a_start, sub.a_index, sub.a_value, self._continuous[:sub.col_cost.size])
                 if isinstance(basis, tuple):
-                    basis = self._basis(basis[0][col_keep], basis[1][row_keep])
+                    basis = self._basis(basis[0][col_keep], basis[1][row_keep], repaired=repaired)
                 if basis is not None:
                     hs.setBasis(basis)  # type: ignore[call-overload]  # a HighsBasis, or a status pair handled above
                 self._loaded_cols[id(hs)] = col_keep
@@ -550,6 +569,12 @@ class ScpSolver:
                                  _highs=(hs, generation), _generation=generation[0], _lp=lp, _layout=lay,
                                  _copied=duals)
                 break
+            if not (np.isfinite(lp.row_lower[~row_keep]).any() or np.isfinite(lp.row_upper[~row_keep]).any()):
+                # only free rows were left out: nothing to check, the activities are read when asked for
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x,
+                                 _highs=(hs, generation), _generation=generation[0], _copied=duals, _row_keep=row_keep,
+                                 _col_keep=col_keep, _lp=lp, _layout=lay)
+                break
             act = lay.activity(lp, col)
             with np.errstate(invalid="ignore"):
                 violated = ~row_keep & ((act < lp.row_lower - 1e-9) | (act > lp.row_upper + 1e-9))
@@ -563,24 +588,26 @@ class ScpSolver:
         res.seconds = time.perf_counter() - t0
         return res, row_keep, col_keep
 
-    def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
+    def _basis(self, col_status: np.ndarray, row_status: np.ndarray, repaired: bool = False) -> object:
         """A start basis from status codes (``_status``, a shifted or repaired basis).
 
         A basis without exactly one basic variable per row (a basis read off a point where it is
         degenerate, most shifted ones) is passed as *alien*: HiGHS's setBasis then factorises its
         basic columns (accommodateAlienBasis), completes it with slacks and drops dependent columns.
-        A basis with the right count is passed as it is (docs/mpc.md §3, "start bases"): for a
-        nonsingular one the alien treatment returns the same statuses (HiGHS marks it ``was_alien``,
-        which only its log reads), so only that factorisation (~0.5 ms of a 2-ms LP) is saved; a
-        singular one is repaired by HiGHS's INVERT instead. On the 12 benchmark days every plan,
-        count and carried basis is the same with and without it (docs/mpc.md §8)."""
+        A basis with the right count is passed as it is where ``ScpOptions.alien_start_basis`` allows
+        it (default "unrepaired": a basis ``repair_basis`` made sound, ``repaired``; False: every
+        such basis): for a nonsingular one the alien treatment returns the same statuses (HiGHS marks
+        it ``was_alien``, which only its log reads), so only that factorisation (~1 ms of a 4-ms SA
+        winter LP) is saved; a singular one is repaired by HiGHS's INVERT instead, which may take
+        another simplex path (docs/mpc.md §5.6, §5.9)."""
         b = highspy.HighsBasis()
         lut = self._status_lut
         b.col_status = lut[col_status].tolist()
         b.row_status = lut[row_status].tolist()
         b.valid = True
         n_basic = int(np.count_nonzero(col_status == 1) + np.count_nonzero(row_status == 1))
-        b.alien = self.opt.alien_start_basis or n_basic != row_status.size
+        mode = self.opt.alien_start_basis
+        b.alien = n_basic != row_status.size or mode is True or (mode == "unrepaired" and not repaired)
         self.alien_bases += int(b.alien)
         return b
 
@@ -620,6 +647,7 @@ class ScpSolver:
         # another kind starts from it (no LP has been solved since, so the instance still holds it)
         last_basis: tuple | None = None
         carried = {k: self.layout.shift_basis(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
+        drop_free = self.drops_free_rows and bool(carried)    # free rows left out (not at a cold decision)
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
         radius = o.radius_init
@@ -662,6 +690,8 @@ class ScpSolver:
                     col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
                     act = self.layout.activity(lp, col_pt)      # slacks 0: a row's distance from its bounds
                     keep = self._near_rows(lp, act)
+                elif drop_free:                                 # every row with a finite bound
+                    keep = np.isfinite(lp.row_lower) | np.isfinite(lp.row_upper)
                 else:                                           # every row (rows by need off)
                     keep = np.ones(self.layout.n_rows, dtype=bool)
                 start, start_from = None, None
@@ -690,7 +720,8 @@ class ScpSolver:
                 hs.setOptionValue("simplex_strategy", 0)     # HiGHS's choice: primal from a primal-feasible start
             try:
                 res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only,
-                                                 keep_duals=kind == "polish" and o.certificate)
+                                                 keep_duals=kind == "polish" and o.certificate,
+                                                 repaired=from_carried and self.repairs_basis)
             finally:
                 if choose:
                     hs.setOptionValue("simplex_strategy", 1)  # the dual simplex for every other LP of the kind
