@@ -313,6 +313,8 @@ class ScpSolver:
         self._comfort_of: StaticData | None = None       # the decision whose comfort-row numbers are in _comfort
         self._comfort: tuple = ()
         self._blocks_of: StaticData | None = None        # the decision whose move blocks are in _blocks
+        self._hour_blocks_of: StaticData | None = None   # the decision whose u blocks are in _hour_blocks
+        self._hour_blocks: HourBlocks | None = None
         self._blocks: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 0), bool), np.zeros((0, 0), bool))
         self.slack_basis_retries = 0      # LPs re-solved from the slack basis after numerical trouble (diagnostics)
         self.alien_bases = 0              # start bases passed to HiGHS as alien (diagnostics)
@@ -356,7 +358,9 @@ class ScpSolver:
         states = simulate(t0, d0, None, u, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,  # type: ignore[arg-type]  # flows come with `interval`
                           single_region=pb.single_region, interval=mp)
         if reseat_u:
-            u_new = free_u_where_no_flow(pb, sd, v, u, s, mp, t_c=states[0])
+            if self._hour_blocks_of is not sd:          # decision data: formed once per decision
+                self._hour_blocks, self._hour_blocks_of = hour_blocks(pb, sd), sd
+            u_new = free_u_where_no_flow(pb, sd, v, u, s, mp, t_c=states[0], blocks=self._hour_blocks)
             # u enters the states only through g_u, which is exactly 0 where no flow: re-simulate only
             # if a re-seated interval carries a (tiny) flow
             if u_new is not u and np.any(v.sum(axis=0)[u_new != u] != 0.0):
@@ -1041,8 +1045,33 @@ def mixing_sign(it: Iterate, sd: StaticData) -> np.ndarray:
     return np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
 
 
+@dataclass(frozen=True)
+class HourBlocks:
+    """The supply-temperature blocks of one decision (``free_u_where_no_flow``): decision data only, formed once
+    per decision (``hour_blocks``) instead of at every iterate."""
+
+    block: np.ndarray                  # (H,) block number of every step
+    held: bool                         # block 0 is held at the previous decision's u
+    steps: tuple[np.ndarray, ...]      # the steps of each block
+    next_points: tuple[np.ndarray, ...]  # the grid points after them (steps + 1)
+    t_out_mean_c: tuple[float, ...]    # mean outdoor temperature of each block
+    t_low_mean_c: float                # mean lower comfort bound of the rooms
+
+
+def hour_blocks(pb: MpcProblem, sd: StaticData) -> HourBlocks:
+    """The u blocks of ``pb`` (new_block with step 0 starting the first block) and their decision-constant means."""
+    nb = sd.new_block.copy()
+    held = not nb[0]
+    nb[0] = True
+    block = np.cumsum(nb) - 1
+    steps = tuple(np.flatnonzero(block == b) for b in range(int(block[-1]) + 1))
+    return HourBlocks(block=block, held=held, steps=steps, next_points=tuple(ks + 1 for ks in steps),
+                      t_out_mean_c=tuple(float(sd.t_out_c[ks].mean()) for ks in steps),
+                      t_low_mean_c=float(np.mean(pb.t_low_c)))
+
+
 def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
-                         mp: IntervalMap, t_c: np.ndarray | None = None) -> np.ndarray:
+                         mp: IntervalMap, t_c: np.ndarray | None = None, blocks: HourBlocks | None = None) -> np.ndarray:
     """Re-seat u of every hour block without any flow where a flow would be useful (docs/mpc.md §3 step 2).
 
     Where V = 0 the value of u changes nothing, but it sets the LP's linearisation: the flow's
@@ -1055,20 +1084,31 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
     * otherwise (cooling): u = T_ex if the outdoor air is cooler than the rooms (free cooling), else u_min.
 
     ``t_c``: the room temperatures (n, H+1) of the plan if already simulated (u changes nothing
-    where there is no flow, so they are those of the returned plan too). Returns ``u`` itself
-    (the same object) when nothing is re-seated.
+    where there is no flow, so they are those of the returned plan too); ``blocks``: ``hour_blocks(pb, sd)``
+    if already formed (the same numbers). Returns ``u`` itself (the same object) when nothing is re-seated.
     """
+    hb = blocks if blocks is not None else hour_blocks(pb, sd)
     vt = np.asarray(v, float).sum(axis=0)
-    nb = sd.new_block.copy()
-    held = not nb[0]
-    nb[0] = True
-    block = np.cumsum(nb) - 1
-    n_blocks = int(block[-1]) + 1
-    flow_in_block = np.zeros(n_blocks, dtype=bool)
-    np.logical_or.at(flow_in_block, block, vt > 1e-9)
-    empty = [b for b in range(n_blocks) if not flow_in_block[b] and not (b == 0 and held)]
+    flow_in_block = np.bincount(hb.block, weights=vt > 1e-9, minlength=len(hb.steps)) > 0
+    empty = [b for b in range(len(hb.steps)) if not flow_in_block[b] and not (b == 0 and hb.held)]
     if not empty:
         return u
+    u = u.copy()
+    if t_c is None:
+        t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
+                          sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
+    t = t_c
+    for b in empty:
+        t_room = float(t[:, hb.next_points[b]].mean())
+        t_ex = hb.t_out_mean_c[b]
+        if t_room < hb.t_low_mean_c:
+            val = pb.supply_temp_max_c
+        elif t_ex < t_room:
+            val = t_ex
+        else:
+            val = pb.supply_temp_min_c
+        u[hb.steps[b]] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
+    return u
     u = u.copy()
     if t_c is None:
         t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
