@@ -1109,21 +1109,3 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
             val = pb.supply_temp_min_c
         u[hb.steps[b]] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
     return u
-    u = u.copy()
-    if t_c is None:
-        t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
-                          sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
-    t = t_c
-    t_low = float(np.mean(pb.t_low_c))
-    for b in empty:
-        ks = np.flatnonzero(block == b)
-        t_room = float(t[:, ks + 1].mean())
-        t_ex = float(sd.t_out_c[ks].mean())
-        if t_room < t_low:
-            val = pb.supply_temp_max_c
-        elif t_ex < t_room:
-            val = t_ex
-        else:
-            val = pb.supply_temp_min_c
-        u[ks] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
-    return u
