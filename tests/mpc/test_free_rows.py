@@ -131,3 +131,27 @@ def test_free_rows_are_left_out_only_at_carried_decisions_where_the_fan_is_in_th
     assert ScpOptions().drop_free_rows == "fan"
     with pytest.raises(ValueError, match="drop_free_rows"):
         ScpSolver(summer, ScpOptions(drop_free_rows="spot"))
+
+
+def test_a_cold_decision_keeps_the_best_of_its_extra_starts_and_counts_every_lp() -> None:
+    """``cold_extra_starts``: a decision without a warm plan or previous bases is solved once more from each
+    constant plan and the lowest true objective is kept, with the LPs of all solves counted; a warm decision
+    is solved once."""
+    pb, warm = load_instance("summer-sa-0700-before-arrival")
+    starts = ((0.5, 30.0), (1.0, 16.0))
+    plain = ScpSolver(pb).solve(pb, None)
+    singles = [ScpSolver(pb).solve(pb, _constant(pb, v, u)) for v, u in starts]
+    multi = ScpSolver(pb, ScpOptions(cold_extra_starts=starts)).solve(pb, None)
+    best = min([plain, *singles], key=lambda r: r.evaluation.objective)
+    assert multi.evaluation.objective == best.evaluation.objective
+    assert multi.evaluation.objective <= plain.evaluation.objective
+    assert multi.lp_solves == plain.lp_solves + sum(r.lp_solves for r in singles)
+    assert multi.simplex_iterations == plain.simplex_iterations + sum(r.simplex_iterations for r in singles)
+    warm_once = ScpSolver(pb, ScpOptions(cold_extra_starts=starts)).solve(pb, warm)
+    assert warm_once.lp_solves == ScpSolver(pb).solve(pb, warm).lp_solves
+
+
+def _constant(pb: MpcProblem, flow_m3_s: float, supply_c: float):  # noqa: ANN202 - a Plan
+    from thermalsim.control.mpc.problem import Plan
+    return Plan(np.full((len(pb.channel_rooms), pb.horizon), flow_m3_s), np.full(pb.horizon, supply_c),
+                np.zeros((pb.n_rooms, pb.horizon)))

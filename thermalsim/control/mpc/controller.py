@@ -238,6 +238,8 @@ class MpcController:
                                            start_polish=str(opts.get("scp_start_polish", "auto")),
                                            alien_start_basis=_alien_option(opts.get("lp_alien_start_basis", "unrepaired")),
                                            drop_free_rows=str(opts.get("lp_drop_free_rows", "fan")),
+                                           cold_extra_starts=tuple((float(v), float(u)) for v, u in
+                                                                   opts.get("scp_cold_extra_starts", [])),
                                            assembly=str(opts.get("scp_assembly", "numpy")))
         else:
             from thermalsim.control.mpc.scp_legacy import ScpOptions as LegacyOptions

@@ -50,6 +50,9 @@ MPC_OPTIONS: dict[str, str] = {
                              "where the shifted bases are repaired; else dual), 'choose' or 'dual' ['auto']",
     "lp_polish_simplex": "solver 'lp': simplex of the fixed-flow LP, 'auto' (primal with the SPOT heater in the LP and "
                          "an unrepaired start basis, else dual), 'dual' or 'primal' ['auto']",
+    "scp_cold_extra_starts": "solver 'lp': a decision without a warm plan or previous bases (a run's first) is solved "
+                             "again from each [flow m^3/s, supply degC] constant plan of this list and the plan with the "
+                             "lowest objective kept, e.g. [[0.5, 30.0]] [[]: off]",
     "lp_drop_free_rows": "solver 'lp': at a decision started from the previous decision's bases, hand HiGHS only the "
                          "rows with a finite bound (a free row, e.g. the comfort row of an unoccupied interval, "
                          "constrains nothing: the same LP optimum value): 'fan' (where the SPOT fan is in the LP), "
@@ -91,6 +94,10 @@ def mpc_option_error(name: str, value: object) -> str | None:
     if name in ("spot_only_occupied", "scp_polish_first", "scp_skip_feasible_polish", "scp_stop_on_reject") \
             and not isinstance(value, bool):
         return f"must be true or false, got {value!r}"
+    if name == "scp_cold_extra_starts" and not (
+            isinstance(value, list) and all(isinstance(p, list) and len(p) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in p) for p in value)):
+        return f"must be a list of [flow m^3/s, supply degC] pairs, got {value!r}"
     if name == "model_params" and not isinstance(value, dict):
         return f"must be a table, got {value!r}"
     return None

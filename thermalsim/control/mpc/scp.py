@@ -34,7 +34,7 @@ the fixed-flow LP is the same there as long as the mixing-row signs agree, which
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import highspy
@@ -142,6 +142,12 @@ class ScpOptions:
     # in winter took 112 -> 157 simplex iterations per decision), "off". A cold decision (no previous bases: a run's
     # first, every recorded instance) always gets every row (docs/mpc.md §3, §5.9)
     drop_free_rows: str = "fan"
+    # a cold decision (no warm plan, no previous bases: a run's first) is solved once more from each of these
+    # constant plans ((flow per channel [m^3/s], supply temperature [degC]), heater off) and the best plan kept. The
+    # SCP is a local method and the closed loop stays in the local optimum its first decision finds (docs/mpc.md
+    # §5.9: SA summer 2016-07-20 +1.14 % energy of the baseline from the cold start alone, +0.07 % with the extra
+    # start ((0.5, 30.0),), at ~+0.3 s CPU per day); () = off
+    cold_extra_starts: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass
@@ -635,7 +641,29 @@ class ScpSolver:
 
         ``previous_lp``: the ``lp_points`` of the previous decision's result, when ``warm`` is that
         decision's plan shifted by one step; the first LP of each kind then starts from the basis
-        of the same LP of the previous decision, shifted with the plan."""
+        of the same LP of the previous decision, shifted with the plan.
+
+        A cold decision (neither) is solved once more from each of ``ScpOptions.cold_extra_starts`` and the
+        plan with the lowest true objective is kept (the first on a tie); its counts are those of all the
+        solves (docs/mpc.md §5.9)."""
+        t_start, c_start = time.perf_counter(), time.process_time()
+        res = self._solve_once(pb, warm, previous_lp)
+        if warm is not None or previous_lp or not self.opt.cold_extra_starts:
+            return res
+        best, lps, simplex, run_cpu = res, res.lp_solves, res.simplex_iterations, res.highs_run_cpu_s
+        for flow_m3_s, supply_c in self.opt.cold_extra_starts:
+            start = Plan(np.full((len(pb.channel_rooms), pb.horizon), float(flow_m3_s)), np.full(pb.horizon, float(supply_c)),
+                         np.zeros((pb.n_rooms, pb.horizon)))
+            other = self._solve_once(pb, start, None)
+            lps, simplex, run_cpu = lps + other.lp_solves, simplex + other.simplex_iterations, run_cpu + other.highs_run_cpu_s
+            if other.evaluation.objective < best.evaluation.objective:
+                best = other
+        return replace(best, lp_solves=lps, simplex_iterations=simplex, highs_run_cpu_s=run_cpu,
+                       wall_s=time.perf_counter() - t_start, cpu_s=time.process_time() - c_start)
+
+    def _solve_once(self, pb: MpcProblem, warm: Plan | None,
+                    previous_lp: dict[str, tuple[np.ndarray, np.ndarray]] | None) -> ScpResult:
+        """One SCP run from ``warm`` (``solve``)."""
         if not self.matches(pb):
             raise ValueError("problem structure differs from the one this solver was built for")
         o = self.opt
