@@ -76,6 +76,7 @@ def atomic_path(path: str | Path, *, suffix: str | None = None) -> Iterator[Path
     tmp = Path(tmp_name)
     try:
         yield tmp
+        os.chmod(tmp, _plain_open_mode(target))
         os.replace(tmp, target)
     except OSError as exc:
         _discard(tmp)
@@ -83,6 +84,31 @@ def atomic_path(path: str | Path, *, suffix: str | None = None) -> Iterator[Path
     except BaseException:
         _discard(tmp)
         raise
+
+
+def _plain_open_mode(target: Path) -> int:
+    """The permission bits ``open(target, "w")`` would leave: an existing file keeps its own,
+    a new one gets 0o666 less the umask. ``mkstemp`` creates its file 0o600, which would make
+    every result private to its writer (a shared results folder, a web server, a colleague)."""
+    try:
+        return target.stat().st_mode & 0o7777
+    except OSError:
+        return 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where Linux tells it (``os.umask`` can
+    only be read by setting it, which races with other threads creating files)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
 
 
 def _discard(p: Path) -> None:
