@@ -121,9 +121,10 @@ class ScpOptions:
     repair_basis: str = "heater"
     # which start bases built from status codes HiGHS gets as alien (it factorises and completes them in setBasis):
     # "unrepaired" = all but those made one-basic-variable-per-row by ``repair_basis`` (the repair is what makes
-    # HiGHS's completion unnecessary; SA in winter since round 8: 91-123 -> 90-116 simplex iterations per decision,
-    # MPC CPU -10 % on paired closed-loop days, docs/mpc.md §5.9); True = every one (before round 8); False = only
-    # those without exactly one basic variable per row (docs/mpc.md §5.6: moves three summer days)
+    # HiGHS's completion unnecessary; SA in winter since round 8: 91-123 -> 91-116 simplex iterations per
+    # closed-loop decision, replayed SA winter days -5 to -10 % CPU, docs/mpc.md §5.9); True = every one (before
+    # round 8); False = only those without exactly one basic variable per row (docs/mpc.md §5.6: moves three
+    # summer days)
     alien_start_basis: bool | str = "unrepaired"
     # simplex of a decision's first trust-region LP, the one started from the previous decision's basis shifted:
     # "choose" = HiGHS's own choice (simplex_strategy 0: the primal simplex when that start basis is primal feasible,
@@ -137,10 +138,11 @@ class ScpOptions:
     # the slack columns of the others (LpLayout.restrict): a free row (a comfort row of a predicted-unoccupied interval,
     # a hold row at a block start) constrains nothing and its slack enters no other row at a cost >= 0, so the LP and its
     # optimum value are the same (HiGHS may return another optimal vertex where it is not unique). "fan" = where the
-    # SPOT fan is in the LP (SA in summer: its comfort rows are per interval, 1,832 of 2,880 of them free at a typical
-    # decision, a third of all rows; MPC CPU -25 to -35 % on the summer benchmark days), "all" (every structure; SA
-    # in winter took 112 -> 157 simplex iterations per decision), "off". A cold decision (no previous bases: a run's
-    # first, every recorded instance) always gets every row (docs/mpc.md §3, §5.9)
+    # SPOT fan is in the LP (SA in summer: its comfort rows are per interval, 1,992 of 2,880 of them free at a noon
+    # decision, a third of all rows; HiGHS run() -31 to -49 % per replayed summer day), "all" (every structure; SA
+    # in winter has only its 23 free hold rows and took 112 -> 157 simplex iterations per decision), "off". A cold
+    # decision (no previous bases: a run's first, every recorded instance) always gets every row (docs/mpc.md §3,
+    # §5.9)
     drop_free_rows: str = "fan"
     # a cold decision (no warm plan, no previous bases: a run's first) is solved once more from each of these
     # constant plans ((flow per channel [m^3/s], supply temperature [degC]), heater off) and the best plan kept. The
