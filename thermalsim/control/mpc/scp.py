@@ -652,15 +652,17 @@ class ScpSolver:
         res = self._solve_once(pb, warm, previous_lp)
         if warm is not None or previous_lp or not self.opt.cold_extra_starts:
             return res
-        best, lps, simplex, run_cpu = res, res.lp_solves, res.simplex_iterations, res.highs_run_cpu_s
+        best, runs = res, [res]
         for flow_m3_s, supply_c in self.opt.cold_extra_starts:
-            start = Plan(np.full((len(pb.channel_rooms), pb.horizon), float(flow_m3_s)), np.full(pb.horizon, float(supply_c)),
-                         np.zeros((pb.n_rooms, pb.horizon)))
+            start = Plan(np.full((len(pb.channel_rooms), pb.horizon), float(flow_m3_s)),
+                         np.full(pb.horizon, float(supply_c)), np.zeros((pb.n_rooms, pb.horizon)))
             other = self._solve_once(pb, start, None)
-            lps, simplex, run_cpu = lps + other.lp_solves, simplex + other.simplex_iterations, run_cpu + other.highs_run_cpu_s
+            runs.append(other)
             if other.evaluation.objective < best.evaluation.objective:
                 best = other
-        return replace(best, lp_solves=lps, simplex_iterations=simplex, highs_run_cpu_s=run_cpu,
+        return replace(best, iterations=sum(r.iterations for r in runs), lp_solves=sum(r.lp_solves for r in runs),
+                       simplex_iterations=sum(r.simplex_iterations for r in runs),
+                       highs_run_cpu_s=sum(r.highs_run_cpu_s for r in runs),
                        wall_s=time.perf_counter() - t_start, cpu_s=time.process_time() - c_start)
 
     def _solve_once(self, pb: MpcProblem, warm: Plan | None,
