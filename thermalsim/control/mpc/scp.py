@@ -1077,29 +1077,36 @@ def mixing_sign(it: Iterate, sd: StaticData) -> np.ndarray:
     return np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
 
 
-@dataclass(frozen=True)
+@dataclass
 class HourBlocks:
-    """The supply-temperature blocks of one decision (``free_u_where_no_flow``): decision data only, formed once
-    per decision (``hour_blocks``) instead of at every iterate."""
+    """The supply-temperature blocks of one decision (``free_u_where_no_flow``): decision data, formed once per
+    decision (``hour_blocks``) instead of at every iterate; a block's steps and outdoor mean are formed the first
+    time the block has no flow (in winter most blocks always have flow)."""
 
     block: np.ndarray                  # (H,) block number of every step
+    n_blocks: int
     held: bool                         # block 0 is held at the previous decision's u
-    steps: tuple[np.ndarray, ...]      # the steps of each block
-    next_points: tuple[np.ndarray, ...]  # the grid points after them (steps + 1)
-    t_out_mean_c: tuple[float, ...]    # mean outdoor temperature of each block
     t_low_mean_c: float                # mean lower comfort bound of the rooms
+    t_out_c: np.ndarray                # (H,) outdoor temperature of the decision
+    _steps: dict[int, tuple[np.ndarray, np.ndarray, float]] = field(default_factory=dict)
+
+    def steps(self, b: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Block ``b``'s steps, the grid points after them, and its mean outdoor temperature [degC]."""
+        got = self._steps.get(b)
+        if got is None:
+            ks = np.flatnonzero(self.block == b)
+            got = self._steps[b] = (ks, ks + 1, float(self.t_out_c[ks].mean()))
+        return got
 
 
 def hour_blocks(pb: MpcProblem, sd: StaticData) -> HourBlocks:
-    """The u blocks of ``pb`` (new_block with step 0 starting the first block) and their decision-constant means."""
+    """The u blocks of ``pb`` (new_block with step 0 starting the first block)."""
     nb = sd.new_block.copy()
     held = not nb[0]
     nb[0] = True
     block = np.cumsum(nb) - 1
-    steps = tuple(np.flatnonzero(block == b) for b in range(int(block[-1]) + 1))
-    return HourBlocks(block=block, held=held, steps=steps, next_points=tuple(ks + 1 for ks in steps),
-                      t_out_mean_c=tuple(float(sd.t_out_c[ks].mean()) for ks in steps),
-                      t_low_mean_c=float(np.mean(pb.t_low_c)))
+    return HourBlocks(block=block, n_blocks=int(block[-1]) + 1, held=held, t_low_mean_c=float(np.mean(pb.t_low_c)),
+                      t_out_c=sd.t_out_c)
 
 
 def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
@@ -1121,8 +1128,8 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
     """
     hb = blocks if blocks is not None else hour_blocks(pb, sd)
     vt = np.asarray(v, float).sum(axis=0)
-    flow_in_block = np.bincount(hb.block, weights=vt > 1e-9, minlength=len(hb.steps)) > 0
-    empty = [b for b in range(len(hb.steps)) if not flow_in_block[b] and not (b == 0 and hb.held)]
+    flow_in_block = np.bincount(hb.block, weights=vt > 1e-9, minlength=hb.n_blocks) > 0
+    empty = [b for b in np.flatnonzero(~flow_in_block).tolist() if not (b == 0 and hb.held)]
     if not empty:
         return u
     u = u.copy()
@@ -1131,13 +1138,13 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
                           sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
     t = t_c
     for b in empty:
-        t_room = float(t[:, hb.next_points[b]].mean())
-        t_ex = hb.t_out_mean_c[b]
+        ks, points, t_ex = hb.steps(b)
+        t_room = float(t[:, points].mean())
         if t_room < hb.t_low_mean_c:
             val = pb.supply_temp_max_c
         elif t_ex < t_room:
             val = t_ex
         else:
             val = pb.supply_temp_min_c
-        u[hb.steps[b]] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
+        u[ks] = float(np.clip(val, pb.supply_temp_min_c, pb.supply_temp_max_c))
     return u
