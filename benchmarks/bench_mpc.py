@@ -27,8 +27,15 @@ Usage:  python benchmarks/bench_mpc.py [--instances DIR ...] [--no-dompc] [--no-
   tree is extracted with ``git archive`` into a temporary folder and the same instances are solved
   there by ``mpc_harness/solve_instances.py`` in a subprocess with that tree first on PYTHONPATH
   (same machine, same run, its own process), column "r2".
-* Scaling: the first --scaling-instances instances tiled to 5, 20, 50 rooms (zones of 5
-  equal-split rooms), each solved from its own tiled warm start.
+* Scaling (cold): --scaling-instances of the warm-started instances tiled to 5, 20, 50 rooms (zones
+  of 5 equal-split rooms sharing one AHU: supply temperature, recirculation and the fan's power on
+  the total flow couple them), each solved once from its own tiled warm start, without a previous
+  decision's LP basis; CPU, LPs, simplex iterations and the objective (true model) per size
+  (``--scaling-detail``: per instance). This is the issue's room-scaling figure.
+* Scaling in the loop (``--loop-rooms``, default 20): every decision of the in-loop days below tiled
+  to that size and solved in sequence with the previous tiled decision's plan and LP bases carried,
+  as a 20-room building's controller would solve them (open loop: the states are the 5-room day's,
+  tiled); labelled "in-loop", extra information beside the cold figure.
 * In-loop decisions (``--loop-days``, NS and SA): every decision of those closed-loop days,
   recorded from a real in-process run of this tree (``mpc_harness/make_instances.py``), solved
   again IN SEQUENCE as the controller solves them: each warm-started from the previous decision's
@@ -53,7 +60,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from mpc_harness import INSTANCE_DIR, REPO, load_instance, tiled  # noqa: E402
+from mpc_harness import INSTANCE_DIR, REPO, load_instance, tiled, tiled_pair  # noqa: E402
 
 from thermalsim.control.mpc.scp import ScpOptions, ScpSolver  # noqa: E402
 from thermalsim.control.mpc.scp_legacy import ScpMpcSolver  # noqa: E402
@@ -193,8 +200,10 @@ def run_set(files: list[Path], previous: bool, dompc: bool, earlier: EarlierComm
               f"{int(np.sum(dj < -0.01))}, worse by > 1 % on {int(np.sum(dj > 0.01))}")
 
 
-def run_loop_days(dates: list[str], controllers: list[str], earlier: EarlierCommit | None) -> None:
-    """Closed-loop decisions in sequence (module docstring): per day and controller, and all together."""
+def run_loop_days(dates: list[str], controllers: list[str], earlier: EarlierCommit | None,
+                  loop_rooms: list[int] | None = None) -> None:
+    """Closed-loop decisions in sequence (module docstring): per day and controller, and all together; with
+    ``loop_rooms``, every decision of those days also tiled to each size and solved in sequence (warm)."""
     from mpc_harness.make_instances import record_day
     from mpc_harness.replay_day import load_day, replay
 
@@ -202,6 +211,7 @@ def run_loop_days(dates: list[str], controllers: list[str], earlier: EarlierComm
     print("\n== in-loop decisions: every decision of the closed-loop days, solved in sequence with the previous "
           "decision's plan and LP bases carried (what a run does; the instances above are solved cold)")
     every: dict[str, list[dict]] = {"new": [], "earlier": []}
+    tiled_rows: dict[int, list[dict]] = {}
     with tempfile.TemporaryDirectory(prefix="thermalsim-loop-") as tmp:
         for season, date, weather in DAYS:
             if date not in dates:
@@ -224,37 +234,50 @@ def run_loop_days(dates: list[str], controllers: list[str], earlier: EarlierComm
                              f"{np.mean([x['simplex'] for x in e]):6.1f}; objective new vs {earlier.rev}: median "
                              f"{100 * np.median(dj):+.4f} %, worst {100 * dj.max():+.4f} %")
                 print(line, flush=True)
+                for n in loop_rooms or []:
+                    rows_n = replay([tiled(pb, n) for pb in load_day(folder)], NEW_OPTIONS)
+                    tiled_rows.setdefault(n, []).extend(rows_n)
+                    print(f"  {date} {ctrl} tiled to {n} rooms, in-loop: new CPU {stats([r['cpu_ms'] / 1e3 for r in rows_n])}"
+                          f" | LPs {np.mean([r['lps'] for r in rows_n]):5.2f}, simplex it "
+                          f"{np.mean([r['simplex'] for r in rows_n]):6.1f} per decision", flush=True)
     new = every["new"]
     print(f"  all in-loop decisions ({len(new)}): new CPU {stats([r['cpu_ms'] / 1e3 for r in new])} | LPs "
           f"{np.mean([r['lps'] for r in new]):5.2f}, simplex it {np.mean([r['simplex'] for r in new]):6.1f} per decision")
+    for n, rows_n in tiled_rows.items():
+        print(f"  all in-loop decisions tiled to {n} rooms ({len(rows_n)}; each day's 5-room decisions tiled into zones of 5 "
+              f"rooms, solved in sequence with the previous tiled decision's plan and LP bases carried): new CPU "
+              f"{stats([r['cpu_ms'] / 1e3 for r in rows_n])} | LPs {np.mean([r['lps'] for r in rows_n]):5.2f}, simplex it "
+              f"{np.mean([r['simplex'] for r in rows_n]):6.1f} per decision")
     if every["earlier"]:
         e = every["earlier"]
         print(f"  all in-loop decisions ({len(e)}): {earlier.rev if earlier else ''} CPU {stats([x['cpu'] for x in e])} | LPs "
               f"{np.mean([x['lps'] for x in e]):5.2f}, simplex it {np.mean([x['simplex'] for x in e]):6.1f} per decision")
 
 
-def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int, earlier: EarlierCommit | None) -> None:
+def scaling_files(files: list[Path], count: int) -> list[Path]:
+    """The scaling runs' instances: ``count`` of the warm-started ones among ``files``, evenly spread."""
     warm_files = [f for f in files if load_instance(f)[1] is not None]
-    files = warm_files[::max(1, len(warm_files) // max(count, 1))][:count]
-    print(f"\nscaling ({len(files)} instances tiled; zones of 5 equal-split rooms; warm from each instance's tiled "
-          "warm start)")
+    return warm_files[::max(1, len(warm_files) // max(count, 1))][:count]
+
+
+def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int, earlier: EarlierCommit | None,
+                detail: bool = False) -> None:
+    """Each of ``count`` warm-started instances tiled to every size of ``rooms`` and solved once, cold (no
+    previous decision's basis: the first LP starts from the tiled warm plan's own point)."""
+    files = scaling_files(files, count)
+    if not files:
+        print("\nscaling: no instance with a warm start among those given (the first decision of a day has none); "
+              "nothing to tile")
+        return
+    print(f"\nscaling, cold ({len(files)} instances tiled; zones of 5 equal-split rooms sharing one AHU; each solved once "
+          "from its tiled warm start, without a previous decision's LP basis)")
     for n in rooms:
-        probs = []
-        for f in files:
-            pb, warm = load_instance(f)
-            if warm is None:
-                continue
-            reps = -(-n // pb.n_rooms)
-            q = tiled(pb, n)
-            idx = [i % pb.n_rooms for i in range(n)]
-            wq = type(warm)(np.tile(warm.flow_m3_s, (reps, 1))[:len(q.channel_rooms)], warm.supply_temp_c,
-                            np.asarray(warm.heater_duty)[idx])
-            probs.append((q, wq))
+        probs = [tiled_pair(*load_instance(f), n) for f in files]      # type: ignore[arg-type]  # warm starts exist
         for label, make in (("new", new_solver), ("previous", ScpMpcSolver)) if previous and n <= 20 else (("new", new_solver),):
             pool = SolverPool(make)
             for q, _ in probs:
                 pool.get(q)
-            cpu, wall, statuses = [], [], []
+            cpu, wall, statuses, rows = [], [], [], []
             for q, wq in probs:
                 s = pool.get(q)
                 with Timed() as t:
@@ -262,14 +285,29 @@ def run_scaling(files: list[Path], rooms: list[int], previous: bool, count: int,
                 cpu.append(t.cpu)
                 wall.append(t.wall)
                 statuses.append(r.status)
+                rows.append(dict(name=q.name, cpu=t.cpu, lps=r.lp_solves, simplex=r.simplex_iterations,
+                                 J=r.evaluation.objective))
             hits = sum(st in ("wallclock-guard", "time-budget") for st in statuses)
+            margin = f", rows by need {pool.solvers[0].row_margin_k:g} K" if label == "new" else ""
             print(f"  {n:3d} rooms {label:9s}: build {pool.build_s:6.2f} s | CPU {stats(cpu)} | wall {stats(wall)} | "
-                  f"wall-clock guard hits {hits}/{len(probs)}", flush=True)
+                  f"wall-clock guard hits {hits}/{len(probs)} | LPs {np.mean([r['lps'] for r in rows]):5.2f}, simplex it "
+                  f"{np.mean([r['simplex'] for r in rows]):6.0f} per decision | objective sum {sum(r['J'] for r in rows):.3f} kWh"
+                  f"{margin}", flush=True)
+            if detail:
+                for f, r in zip(files, rows):
+                    print(f"      {f.stem[:36]:36s} CPU {r['cpu'] * 1e3:8.1f} ms  LPs {r['lps']:3d}  simplex {r['simplex']:5d}"
+                          f"  J {r['J']:.6f} kWh")
+            if label == "new":
+                new_rows = rows
         if earlier is not None:
             e = list(earlier.solve(files, rooms=n).values())
             hits = sum(r["status"] in ("wallclock-guard", "time-budget") for r in e)
+            dj = np.array([(r["J"] - x["J"]) / max(abs(x["J"]), 1e-3) for r, x in zip(new_rows, e)])
             print(f"  {n:3d} rooms {earlier.rev:9s}: CPU {stats([r['cpu'] for r in e])} | wall "
-                  f"{stats([r['wall'] for r in e])} | wall-clock guard hits {hits}/{len(e)}", flush=True)
+                  f"{stats([r['wall'] for r in e])} | wall-clock guard hits {hits}/{len(e)} | LPs "
+                  f"{np.mean([r['lps'] for r in e]):5.2f}, simplex it {np.mean([r['simplex'] for r in e]):6.0f} per decision"
+                  f" | objective new vs {earlier.rev} per instance: median {100 * np.median(dj):+.3f} %, worst "
+                  f"{100 * dj.max():+.3f} %, best {100 * dj.min():+.3f} %", flush=True)
 
 
 def main() -> None:
@@ -284,9 +322,13 @@ def main() -> None:
     ap.add_argument("--no-compare", action="store_true", help="no earlier commit")
     ap.add_argument("--row-margin", type=float, default=None,
                     help="the new solver with rows by need at this margin [K] (ScpOptions.lp_row_margin_k)")
-    ap.add_argument("--max-instances", type=int, default=0, help="0 = all")
+    ap.add_argument("--max-instances", type=int, default=0, help="instances solved cold, evenly spread (0 = all; the "
+                    "scaling runs pick their --scaling-instances from all)")
     ap.add_argument("--rooms", type=int, nargs="*", default=[5, 20, 50])
     ap.add_argument("--scaling-instances", type=int, default=10)
+    ap.add_argument("--scaling-detail", action="store_true", help="per instance: CPU, LPs, simplex iterations, objective")
+    ap.add_argument("--loop-rooms", type=int, nargs="*", default=[20],
+                    help="the in-loop days' decisions also tiled to these sizes and solved in sequence (none: skip)")
     ap.add_argument("--loop-days", default="2016-01-15,2016-07-15",
                     help="closed-loop days whose decisions are solved in sequence (comma-separated; bench_mpc_days.py's days)")
     ap.add_argument("--loop-controllers", default="mpc-ns,mpc-sa")
@@ -310,17 +352,20 @@ def main() -> None:
         print(f"new solver options: {fields}")
     print(f"machine load at start: {os.getloadavg()[0]:.1f} (2 cores; may be shared: CPU time is the primary figure)")
     files: list[Path] = []
+    all_files: list[Path] = []          # the scaling runs pick from every instance, whatever --max-instances says
     for d in args.instances:
         group = sorted(Path(d).glob("*.json"))
+        all_files += group
         if args.max_instances:
             group = group[::max(1, len(group) // args.max_instances)][:args.max_instances]
         print(f"\n== {d}: {len(group)} instances")
         run_set(group, previous=not args.no_previous, dompc=not args.no_dompc, earlier=earlier)
         files += group
     if not args.no_loop:
-        run_loop_days(args.loop_days.split(","), args.loop_controllers.split(","), earlier)
+        run_loop_days(args.loop_days.split(","), args.loop_controllers.split(","), earlier, loop_rooms=args.loop_rooms)
     if args.rooms:
-        run_scaling(files, args.rooms, previous=not args.no_previous, count=args.scaling_instances, earlier=earlier)
+        run_scaling(all_files, args.rooms, previous=not args.no_previous, count=args.scaling_instances, earlier=earlier,
+                    detail=args.scaling_detail)
 
 
 if __name__ == "__main__":

@@ -56,6 +56,17 @@ def started_solver(name_or_path: str | Path, comfort_mode: str | None = None,
     return pb, solver, sd, solver._start(pb, sd, warm)
 
 
+def tiled_pair(pb: MpcProblem, warm: Plan, n_rooms: int) -> tuple[MpcProblem, Plan]:
+    """The instance tiled to ``n_rooms`` rooms (``tiled``) and its warm start tiled alike: each zone's
+    channel flow, the rooms' heater duties, the same supply temperature (bench_mpc.py's scaling runs)."""
+    reps = -(-n_rooms // pb.n_rooms)
+    q = tiled(pb, n_rooms)
+    idx = [i % pb.n_rooms for i in range(n_rooms)]
+    wq = Plan(np.tile(np.asarray(warm.flow_m3_s, float), (reps, 1))[:len(q.channel_rooms)],
+              np.asarray(warm.supply_temp_c, float), np.asarray(warm.heater_duty, float)[idx])
+    return q, wq
+
+
 def tiled(pb: MpcProblem, n_rooms: int) -> MpcProblem:
     """A copy of ``pb`` with ``n_rooms`` rooms in zones of len(pb rooms) equal-split rooms (scaling runs)."""
     base = pb.n_rooms

@@ -20,24 +20,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from mpc_harness import load_instance, tiled  # noqa: E402
+from mpc_harness import load_instance, tiled_pair  # noqa: E402
 
 from thermalsim.control.mpc.controller import shift_plan  # noqa: E402
 from thermalsim.control.mpc.scp import ScpSolver  # noqa: E402
-
-
-def tiled_pair(pb, warm, n: int):
-    """The instance tiled to ``n`` rooms and its warm start tiled alike."""
-    reps = -(-n // pb.n_rooms)
-    q = tiled(pb, n)
-    idx = [i % pb.n_rooms for i in range(n)]
-    wq = type(warm)(np.tile(warm.flow_m3_s, (reps, 1))[:len(q.channel_rooms)], warm.supply_temp_c,
-                    np.asarray(warm.heater_duty)[idx])
-    return q, wq
 
 
 def main() -> None:

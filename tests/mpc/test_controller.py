@@ -102,6 +102,7 @@ def test_published_command_is_projected_onto_the_schema_bounds(make_scenario) ->
 @pytest.mark.parametrize("line,field", [('scp_solver = "fast"', "scp_solver"), ("scp_max_lps = 0", "scp_max_lps"),
                                         ('time_budget_s = "soon"', "time_budget_s"),
                                         ("lp_row_margin_k = -1.0", "lp_row_margin_k"),
+                                        ('lp_row_margin_k = "some"', "lp_row_margin_k"),
                                         ('scp_stop_on_reject = "yes"', "scp_stop_on_reject"),
                                         ("scp_skip_feasible_polish = 1", "scp_skip_feasible_polish"),
                                         ("scp_block_after_steps = 1.5", "scp_block_after_steps"),
@@ -135,4 +136,19 @@ def test_rows_by_need_is_an_option_of_a_run(make_scenario, tmp_path) -> None:
     from thermalsim.control.mpc.controller import MpcController
     ctrl = MpcController(SimpleNamespace(options={"lp_row_margin_k": 3.0}), spot_aware=True)   # reads only the options
     assert ctrl._scp_options.lp_row_margin_k == 3.0
-    assert MpcController(SimpleNamespace(options={}), spot_aware=True)._scp_options.lp_row_margin_k == 0.0
+    assert MpcController(SimpleNamespace(options={}), spot_aware=True)._scp_options.lp_row_margin_k is None   # by size
+    auto = MpcController(SimpleNamespace(options={"lp_row_margin_k": "auto"}), spot_aware=True)._scp_options
+    assert auto.lp_row_margin_k is None
+
+
+def test_rows_by_need_by_size() -> None:
+    """The default ('auto') hands HiGHS every row below 10 rooms (the 5-room path is unchanged) and uses
+    rows by need at 1 K from 10 rooms on; an explicit margin applies at every size (docs/mpc.md §5.10)."""
+    from mpc_harness import load_instance, tiled
+
+    from thermalsim.control.mpc.scp import ScpOptions, ScpSolver, row_margin_for
+    auto = ScpOptions()
+    assert [row_margin_for(auto, n) for n in (5, 9, 10, 20, 50)] == [0.0, 0.0, 1.0, 1.0, 1.0]
+    assert [row_margin_for(ScpOptions(lp_row_margin_k=m), n) for m, n in ((3.0, 5), (0.0, 50))] == [3.0, 0.0]
+    pb, _ = load_instance("winter-ns-1200-midday")
+    assert ScpSolver(pb).row_margin_k == 0.0 and ScpSolver(tiled(pb, 20)).row_margin_k == 1.0

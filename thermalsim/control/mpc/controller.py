@@ -45,6 +45,11 @@ def _fit(arr: np.ndarray, h: int) -> np.ndarray:
     return np.concatenate([a, pad], axis=-1)
 
 
+def _row_margin_option(value: object) -> float | None:
+    """``lp_row_margin_k`` of the scenario: None for 'auto' (rows by need by problem size, ``ScpOptions``), else [K]."""
+    return None if value == "auto" else float(value)  # type: ignore[arg-type]  # validated by options.py
+
+
 def problem_from_observation(ctx: ControllerContext, obs: Observation, *, spot_aware: bool,
                              u_hold_c: float | None, options: dict[str, Any] | None = None,
                              name: str = "") -> MpcProblem:
@@ -219,7 +224,7 @@ class MpcController:
             self._scp_options: Any = ScpOptions(time_budget_s=budget, max_iter=max_iter, polish_first=polish_first,
                                            max_lps=int(opts.get("scp_max_lps", 100)),
                                            lp_iteration_limit=int(opts.get("lp_iteration_limit", 20000)),
-                                           lp_row_margin_k=float(opts.get("lp_row_margin_k", 0.0)),
+                                           lp_row_margin_k=_row_margin_option(opts.get("lp_row_margin_k", "auto")),
                                            skip_feasible_polish=bool(opts.get("scp_skip_feasible_polish", False)),
                                            stop_on_reject=bool(opts.get("scp_stop_on_reject", False)),
                                            reject_stop_factor=float(opts.get("scp_reject_stop_factor", 3.0)),

@@ -25,7 +25,9 @@ MPC_OPTIONS: dict[str, str] = {
     "scp_max_lps": "solver 'lp': LP limit per decision, all kinds [100]",
     "lp_iteration_limit": "solver 'lp': simplex iteration limit per LP [20000]",
     "lp_row_margin_k": "solver 'lp': rows by need, comfort/limit rows farther than this from their bounds at the "
-                       "linearisation point left out of the LP and checked after it (same optimum value) [0 K: off]",
+                       "linearisation point left out of the LP and checked after it (same optimum value); a number "
+                       "[K] at every size (0: off), or 'auto': 1 K for problems of 10 rooms or more, off below "
+                       "['auto']",
     "scp_polish_first": "exact fixed-flow LP at the start point first [true]",
     "scp_start_polish": "solver 'lp': when that start-point LP is solved: 'auto' (not at a decision started from the "
                         "previous decision's bases in winter or where those are repaired), 'always', or 'carried' (not "
@@ -62,7 +64,7 @@ MPC_OPTION_NUMBERS: dict[str, tuple[type, float]] = {
     "horizon_steps": (int, 1), "scp_max_iter": (int, 0), "scp_max_lps": (int, 1), "lp_iteration_limit": (int, 1),
     "time_budget_s": (float, 0.0), "comfort_margin_k": (float, 0.0), "limit_margin_k": (float, 0.0),
     "penalty_comfort_kwh_per_k": (float, 0.0), "penalty_limits_kwh_per_k": (float, 0.0),
-    "lp_row_margin_k": (float, 0.0), "scp_tol_rel": (float, 0.0), "scp_block_after_steps": (int, 0),
+    "scp_tol_rel": (float, 0.0), "scp_block_after_steps": (int, 0),
     "scp_reject_stop_factor": (float, 0.0),
 }
 
@@ -83,6 +85,11 @@ def mpc_option_error(name: str, value: object) -> str | None:
                 "lp_alien_start_basis") \
             and not isinstance(value, bool):
         return f"must be true or false, got {value!r}"
+    if name == "lp_row_margin_k" and value != "auto":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"must be 'auto' or a number, got {value!r}"
+        if value < 0.0:
+            return f"must be >= 0.0, got {value!r}"
     if name == "model_params" and not isinstance(value, dict):
         return f"must be a table, got {value!r}"
     return None

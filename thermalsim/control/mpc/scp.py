@@ -106,9 +106,13 @@ class ScpOptions:
     # rows by need: comfort and room-limit rows farther than this from both bounds at the LP's
     # linearisation point are left out; the solution is checked against them and any it violates are
     # added and the LP solved again, so the optimum VALUE is the full LP's [K]; <= 0 hands HiGHS every
-    # row. Off by default: where the LP optimum is not unique HiGHS returns another optimal vertex and
-    # the closed loop follows another path (docs/mpc.md §3); 3 K cuts 20/50-room decisions by a quarter
-    lp_row_margin_k: float = 0.0
+    # row; None = by size: ``row_margin_large_k`` for problems with at least ``row_margin_min_rooms``
+    # rooms, off below. Off at 5 rooms: where the LP optimum is not unique HiGHS returns another optimal
+    # vertex and the closed loop follows another path (a benchmark day +1.00 % energy at 3 K; docs/mpc.md
+    # §3); at 20 and 50 rooms 1 K cuts the tiled decisions' median CPU by ~40 % and ~15 % (§5.10)
+    lp_row_margin_k: float | None = None
+    row_margin_large_k: float = 1.0
+    row_margin_min_rooms: int = 10
     carry_true_basis: bool = True          # carry HiGHS's basis (else one read off the solution's values)
     # move-blocking: from this step of the horizon on, the flows (and the SPOT heater duty) are held
     # within each clock hour, except where their bounds change (occupancy); 0 = off (docs/mpc.md §3)
@@ -288,6 +292,8 @@ class ScpSolver:
         self._serial = 0
         self._status_lut = np.array([highspy.HighsBasisStatus(i) for i in range(5)], dtype=object)
         self._continuous = np.zeros(self.layout.n_cols, dtype=np.int32)   # integrality: all continuous
+        #: the rows-by-need margin this structure's LPs use [K] (0: every row; ``ScpOptions.lp_row_margin_k``)
+        self.row_margin_k = row_margin_for(self.opt, structure.n_rooms)
         self.build_s = time.perf_counter() - t0
         self.trace: list | None = None
         self._numbers_memo: tuple[int, float | None, LpNumbers] | None = None
@@ -459,9 +465,9 @@ class ScpSolver:
         """Rows HiGHS gets for an LP whose rows have activities ``act`` at its linearisation point:
         every row except the comfort and room-limit rows farther than ``lp_row_margin_k`` from both
         of their bounds there (docs/mpc.md §3, rows by need)."""
-        margin = self.opt.lp_row_margin_k
+        margin = self.row_margin_k
         lay = self.layout
-        if margin is None or margin <= 0.0:
+        if margin <= 0.0:
             return np.ones(lay.n_rows, dtype=bool)
         with np.errstate(invalid="ignore"):
             near = (act - lp.row_lower <= margin) | (lp.row_upper - act <= margin)
@@ -658,7 +664,7 @@ class ScpSolver:
                 start: object | tuple[np.ndarray, np.ndarray] | None = None
             else:
                 lp = self.lp_arrays(x)
-                if (o.lp_row_margin_k or 0.0) > 0.0:
+                if self.row_margin_k > 0.0:
                     col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
                     act = self.layout.activity(lp, col_pt)      # slacks 0: a row's distance from its bounds
                     keep = self._near_rows(lp, act)
@@ -836,6 +842,14 @@ class ScpSolver:
 
 
 # ---------------------------------------------------------------------- helpers (pure)
+def row_margin_for(opt: ScpOptions, n_rooms: int) -> float:
+    """The rows-by-need margin [K] of a problem with ``n_rooms`` rooms (0: HiGHS gets every row): the
+    explicit ``lp_row_margin_k`` at every size, or by size when it is None (docs/mpc.md §3, §5.10)."""
+    if opt.lp_row_margin_k is not None:
+        return max(0.0, float(opt.lp_row_margin_k))
+    return float(opt.row_margin_large_k) if n_rooms >= opt.row_margin_min_rooms else 0.0
+
+
 def move_blocks(sd: StaticData, fine_steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Move blocks (docs/mpc.md §3): (channels, H-1) for the flows and (rooms, H-1) for the heater duty,
     True where step k = 1..H-1 may differ from step k-1. The first ``fine_steps`` steps are free; after
