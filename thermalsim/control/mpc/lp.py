@@ -158,6 +158,7 @@ class LpLayout:
     droppable_rows: np.ndarray | None = None  # comfort and room-limit rows (bool, n_rows): rows by need
     slack_cols: np.ndarray | None = None      # slack columns of those rows (bool, n_cols)
     _restrict_memo: tuple | None = None       # the last restriction's pattern (rows by need repeat)
+    _droppable_entries: tuple | None = None   # (entry positions, rows, columns) of the droppable rows' entries
 
     @classmethod
     def for_problem(cls, pb: MpcProblem, *, fan_tangent_rows: bool = False, move_blocking: bool = False) -> "LpLayout":
@@ -568,6 +569,23 @@ class LpLayout:
     def activity(self, lp: "HighsLpArrays", col: np.ndarray) -> np.ndarray:
         """Row activities A x of ``lp`` at the column values ``col`` (n_rows,)."""
         return np.bincount(lp.a_index, weights=lp.a_value * col[self._entry_col(lp)], minlength=self.n_rows)
+
+    def droppable_activity(self, lp: "HighsLpArrays", col: np.ndarray) -> np.ndarray:
+        """Row activities of ``lp`` at ``col`` for the comfort and room-limit rows (the rows rows-by-need may
+        leave out), NaN for every other row: what deciding which rows to keep, and checking the rows left
+        out, needs. The same sums as ``activity`` (the same entries in the same order), on ~half the entries."""
+        if lp.a_start is not self.a_start:           # an LP read back from HiGHS has its own pattern
+            out = self.activity(lp, col)
+            out[~self.droppable_rows] = np.nan       # type: ignore[operator]  # set with the pattern
+            return out
+        if self._droppable_entries is None:
+            assert self.droppable_rows is not None and self.entry_col is not None and self.a_index is not None
+            sel = np.flatnonzero(self.droppable_rows[self.a_index])
+            self._droppable_entries = (sel, self.a_index[sel], self.entry_col[sel])
+        sel, rows, cols = self._droppable_entries
+        out = np.bincount(rows, weights=lp.a_value[sel] * col[cols], minlength=self.n_rows)
+        out[~self.droppable_rows] = np.nan           # type: ignore[operator]  # set with the pattern
+        return out
 
     def restrict(self, lp: "HighsLpArrays", row_keep: np.ndarray) -> tuple[np.ndarray, "HighsLpArrays"]:
         """The LP with only the rows ``row_keep`` (bool, n_rows) and without the slack columns that

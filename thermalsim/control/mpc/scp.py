@@ -556,13 +556,14 @@ class ScpSolver:
                                  _highs=(hs, generation), _generation=generation[0], _lp=lp, _layout=lay,
                                  _copied=duals)
                 break
-            act = lay.activity(lp, col)
+            act = lay.droppable_activity(lp, col)          # the rows left out are droppable ones
             with np.errstate(invalid="ignore"):
                 violated = ~row_keep & ((act < lp.row_lower - 1e-9) | (act > lp.row_upper + 1e-9))
             if not violated.any():
                 res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x,
-                                 _highs=(hs, generation), _generation=generation[0], _copied=duals, _row_keep=row_keep, _col_keep=col_keep, _row_value=act, _lp=lp, _layout=lay)
+                                 _highs=(hs, generation), _generation=generation[0], _copied=duals, _row_keep=row_keep, _col_keep=col_keep, _lp=lp, _layout=lay)
                 break
+            act = lay.activity(lp, col)                    # every row's status is read off the solution
             basis = self._full_status(hs, lp, row_keep, col_keep, col, act)
             row_keep = row_keep | violated | self._near_rows(lp, act)
             bounds_only = False
@@ -666,7 +667,7 @@ class ScpSolver:
                 lp = self.lp_arrays(x)
                 if self.row_margin_k > 0.0:
                     col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
-                    act = self.layout.activity(lp, col_pt)      # slacks 0: a row's distance from its bounds
+                    act = self.layout.droppable_activity(lp, col_pt)   # slacks 0: a row's distance from its bounds
                     keep = self._near_rows(lp, act)
                 else:                                           # every row (rows by need off)
                     keep = np.ones(self.layout.n_rows, dtype=bool)
