@@ -152,3 +152,6 @@ def test_rows_by_need_by_size() -> None:
     assert [row_margin_for(ScpOptions(lp_row_margin_k=m), n) for m, n in ((3.0, 5), (0.0, 50))] == [3.0, 0.0]
     pb, _ = load_instance("winter-ns-1200-midday")
     assert ScpSolver(pb).row_margin_k == 0.0 and ScpSolver(tiled(pb, 20)).row_margin_k == 1.0
+    from thermalsim.control.mpc.options import mpc_option_error
+    assert [mpc_option_error("lp_row_margin_k", v) is None for v in ("auto", 0, 1.0, "1", True, -0.5)] == \
+        [True, True, True, False, False, False]
