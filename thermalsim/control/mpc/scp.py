@@ -34,7 +34,7 @@ the fixed-flow LP is the same there as long as the mixing-row signs agree, which
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import highspy
@@ -123,10 +123,13 @@ class ScpOptions:
     # decision on the benchmark days, the same energy to the printed digits; docs/mpc.md §3, §5.5),
     # "always", "off"
     repair_basis: str = "heater"
-    # pass every start basis built from status codes as alien (HiGHS factorises it in setBasis); false: only
-    # those without exactly one basic variable per row (the same plans on the 12 benchmark days, ~8 % less
-    # MPC CPU; docs/mpc.md §3, §8)
-    alien_start_basis: bool = True
+    # which start bases built from status codes HiGHS gets as alien (it factorises and completes them in setBasis):
+    # "unrepaired" = all but those made one-basic-variable-per-row by ``repair_basis`` (the repair is what makes
+    # HiGHS's completion unnecessary; SA in winter since round 8: 91-123 -> 91-116 simplex iterations per
+    # closed-loop decision, replayed SA winter days -5 to -10 % CPU, docs/mpc.md §5.9); True = every one (before
+    # round 8); False = only those without exactly one basic variable per row (docs/mpc.md §5.6: moves three
+    # summer days)
+    alien_start_basis: bool | str = "unrepaired"
     # simplex of a decision's first trust-region LP, the one started from the previous decision's basis shifted:
     # "choose" = HiGHS's own choice (simplex_strategy 0: the primal simplex when that start basis is primal feasible,
     # else the dual), "dual", or "auto" = "choose" where the shifted start bases are repaired (SA in winter), else
@@ -135,6 +138,22 @@ class ScpOptions:
     # with dual phase 1, which loses the primal feasibility: 63.7-76.2 -> 36.4-58.2 simplex iterations for that LP on
     # the three SA winter benchmark days (docs/mpc.md §5.7)
     carried_tr_simplex: str = "auto"
+    # at a decision started from the previous decision's bases, hand HiGHS only the rows with a finite bound, without
+    # the slack columns of the others (LpLayout.restrict): a free row (a comfort row of a predicted-unoccupied interval,
+    # a hold row at a block start) constrains nothing and its slack enters no other row at a cost >= 0, so the LP and its
+    # optimum value are the same (HiGHS may return another optimal vertex where it is not unique). "fan" = where the
+    # SPOT fan is in the LP (SA in summer: its comfort rows are per interval, 1,992 of 2,880 of them free at a noon
+    # decision, a third of all rows; HiGHS run() -31 to -49 % per replayed summer day), "all" (every structure; SA
+    # in winter has only its 23 free hold rows and took 112 -> 157 simplex iterations per decision), "off". A cold
+    # decision (no previous bases: a run's first, every recorded instance) always gets every row (docs/mpc.md §3,
+    # §5.9)
+    drop_free_rows: str = "fan"
+    # a cold decision (no warm plan, no previous bases: a run's first) is solved once more from each of these
+    # constant plans ((flow per channel [m^3/s], supply temperature [degC]), heater off) and the best plan kept. The
+    # SCP is a local method and the closed loop stays in the local optimum its first decision finds (docs/mpc.md
+    # §5.9: SA summer 2016-07-20 +1.14 % energy of the baseline from the cold start alone, +0.07 % with the extra
+    # start ((0.5, 30.0),), at ~+0.3 s CPU per day); () = off
+    cold_extra_starts: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass
@@ -278,6 +297,13 @@ class ScpSolver:
         if self.opt.carried_tr_simplex not in ("auto", "choose", "dual"):
             raise ValueError("ScpOptions.carried_tr_simplex must be 'auto', 'choose' or 'dual', "
                              f"got {self.opt.carried_tr_simplex!r}")
+        if self.opt.alien_start_basis not in (True, False, "unrepaired"):
+            raise ValueError("ScpOptions.alien_start_basis must be True, False or 'unrepaired', "
+                             f"got {self.opt.alien_start_basis!r}")
+        if self.opt.drop_free_rows not in ("fan", "all", "off"):
+            raise ValueError(f"ScpOptions.drop_free_rows must be 'fan', 'all' or 'off', got {self.opt.drop_free_rows!r}")
+        #: at a decision started from carried bases HiGHS gets only the rows with a finite bound (ScpOptions.drop_free_rows)
+        self.drops_free_rows = self.opt.drop_free_rows == "all" or (self.opt.drop_free_rows == "fan" and self.layout.fan)
         #: a decision's first trust-region LP, from the carried basis, by HiGHS's choice of simplex (primal if feasible)
         self.choose_carried_tr = self.opt.carried_tr_simplex == "choose" or (self.opt.carried_tr_simplex == "auto"
                                                                              and self.repairs_basis)
@@ -301,6 +327,8 @@ class ScpSolver:
         self._comfort_of: StaticData | None = None       # the decision whose comfort-row numbers are in _comfort
         self._comfort: tuple = ()
         self._blocks_of: StaticData | None = None        # the decision whose move blocks are in _blocks
+        self._hour_blocks_of: StaticData | None = None   # the decision whose u blocks are in _hour_blocks
+        self._hour_blocks: HourBlocks | None = None
         self._blocks: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 0), bool), np.zeros((0, 0), bool))
         self.slack_basis_retries = 0      # LPs re-solved from the slack basis after numerical trouble (diagnostics)
         self.alien_bases = 0              # start bases passed to HiGHS as alien (diagnostics)
@@ -344,7 +372,9 @@ class ScpSolver:
         states = simulate(t0, d0, None, u, s, sd.t_out_c, sd.occ, sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s,  # type: ignore[arg-type]  # flows come with `interval`
                           single_region=pb.single_region, interval=mp)
         if reseat_u:
-            u_new = free_u_where_no_flow(pb, sd, v, u, s, mp, t_c=states[0])
+            if self._hour_blocks_of is not sd:          # decision data: formed once per decision
+                self._hour_blocks, self._hour_blocks_of = hour_blocks(pb, sd), sd
+            u_new = free_u_where_no_flow(pb, sd, v, u, s, mp, t_c=states[0], blocks=self._hour_blocks)
             # u enters the states only through g_u, which is exactly 0 where no flow: re-simulate only
             # if a re-seated interval carries a (tiny) flow
             if u_new is not u and np.any(v.sum(axis=0)[u_new != u] != 0.0):
@@ -500,10 +530,11 @@ class ScpSolver:
 
     def _solve_lp(self, hs: highspy.Highs, lp: HighsLpArrays, row_keep: np.ndarray, x: LpNumbers,
                   basis: object | tuple[np.ndarray, np.ndarray] | None, *, bounds_only: bool = False,
-                  keep_duals: bool = False) -> tuple[LpSolution, np.ndarray, np.ndarray]:
+                  keep_duals: bool = False, repaired: bool = False) -> tuple[LpSolution, np.ndarray, np.ndarray]:
         """Solve ``lp`` with the rows ``row_keep`` in ``hs`` from ``basis`` (a HiGHS basis of that
         restricted LP, full status codes, or None: the slack basis, or with ``bounds_only`` the basis
-        in ``hs``, whose model is ``lp`` at the same rows but for the flow, u and m bounds).
+        in ``hs``, whose model is ``lp`` at the same rows but for the flow, u and m bounds);
+        ``repaired``: the status codes are a basis made sound by ``LpLayout.repair_basis``.
 
         Rows by need: if the solution violates a dropped row (by more than 1e-9), that row and every
         dropped row within the margin at the solution are added and the LP is solved again from the
@@ -530,7 +561,7 @@ class ScpSolver:
                              sub.col_cost, sub.col_lower, sub.col_upper, sub.row_lower, sub.row_upper,
                              sub.a_start, sub.a_index, sub.a_value, self._continuous[:sub.col_cost.size])
                 if isinstance(basis, tuple):
-                    basis = self._basis(basis[0][col_keep], basis[1][row_keep])
+                    basis = self._basis(basis[0][col_keep], basis[1][row_keep], repaired=repaired)
                 if basis is not None:
                     hs.setBasis(basis)  # type: ignore[call-overload]  # a HighsBasis, or a status pair handled above
                 self._loaded_cols[id(hs)] = col_keep
@@ -556,6 +587,12 @@ class ScpSolver:
                                  _highs=(hs, generation), _generation=generation[0], _lp=lp, _layout=lay,
                                  _copied=duals)
                 break
+            if not (np.isfinite(lp.row_lower[~row_keep]).any() or np.isfinite(lp.row_upper[~row_keep]).any()):
+                # only free rows were left out: nothing to check, the activities are read when asked for
+                res = LpSolution(True, str(st), float(info.objective_function_value), col, its, 0.0, x,
+                                 _highs=(hs, generation), _generation=generation[0], _copied=duals, _row_keep=row_keep,
+                                 _col_keep=col_keep, _lp=lp, _layout=lay)
+                break
             act = lay.droppable_activity(lp, col)          # the rows left out are droppable ones
             with np.errstate(invalid="ignore"):
                 violated = ~row_keep & ((act < lp.row_lower - 1e-9) | (act > lp.row_upper + 1e-9))
@@ -570,24 +607,26 @@ class ScpSolver:
         res.seconds = time.perf_counter() - t0
         return res, row_keep, col_keep
 
-    def _basis(self, col_status: np.ndarray, row_status: np.ndarray) -> object:
+    def _basis(self, col_status: np.ndarray, row_status: np.ndarray, repaired: bool = False) -> object:
         """A start basis from status codes (``_status``, a shifted or repaired basis).
 
         A basis without exactly one basic variable per row (a basis read off a point where it is
         degenerate, most shifted ones) is passed as *alien*: HiGHS's setBasis then factorises its
         basic columns (accommodateAlienBasis), completes it with slacks and drops dependent columns.
-        A basis with the right count is passed as it is (docs/mpc.md §3, "start bases"): for a
-        nonsingular one the alien treatment returns the same statuses (HiGHS marks it ``was_alien``,
-        which only its log reads), so only that factorisation (~0.5 ms of a 2-ms LP) is saved; a
-        singular one is repaired by HiGHS's INVERT instead. On the 12 benchmark days every plan,
-        count and carried basis is the same with and without it (docs/mpc.md §8)."""
+        A basis with the right count is passed as it is where ``ScpOptions.alien_start_basis`` allows
+        it (default "unrepaired": a basis ``repair_basis`` made sound, ``repaired``; False: every
+        such basis): for a nonsingular one the alien treatment returns the same statuses (HiGHS marks
+        it ``was_alien``, which only its log reads), so only that factorisation (~1 ms of a 4-ms SA
+        winter LP) is saved; a singular one is repaired by HiGHS's INVERT instead, which may take
+        another simplex path (docs/mpc.md §5.6, §5.9)."""
         b = highspy.HighsBasis()
         lut = self._status_lut
         b.col_status = lut[col_status].tolist()
         b.row_status = lut[row_status].tolist()
         b.valid = True
         n_basic = int(np.count_nonzero(col_status == 1) + np.count_nonzero(row_status == 1))
-        b.alien = self.opt.alien_start_basis or n_basic != row_status.size
+        mode = self.opt.alien_start_basis
+        b.alien = n_basic != row_status.size or mode is True or (mode == "unrepaired" and not repaired)
         self.alien_bases += int(b.alien)
         return b
 
@@ -611,7 +650,31 @@ class ScpSolver:
 
         ``previous_lp``: the ``lp_points`` of the previous decision's result, when ``warm`` is that
         decision's plan shifted by one step; the first LP of each kind then starts from the basis
-        of the same LP of the previous decision, shifted with the plan."""
+        of the same LP of the previous decision, shifted with the plan.
+
+        A cold decision (neither) is solved once more from each of ``ScpOptions.cold_extra_starts`` and the
+        plan with the lowest true objective is kept (the first on a tie); its counts are those of all the
+        solves (docs/mpc.md §5.9)."""
+        t_start, c_start = time.perf_counter(), time.process_time()
+        res = self._solve_once(pb, warm, previous_lp)
+        if warm is not None or previous_lp or not self.opt.cold_extra_starts:
+            return res
+        best, runs = res, [res]
+        for flow_m3_s, supply_c in self.opt.cold_extra_starts:
+            start = Plan(np.full((len(pb.channel_rooms), pb.horizon), float(flow_m3_s)),
+                         np.full(pb.horizon, float(supply_c)), np.zeros((pb.n_rooms, pb.horizon)))
+            other = self._solve_once(pb, start, None)
+            runs.append(other)
+            if other.evaluation.objective < best.evaluation.objective:
+                best = other
+        return replace(best, iterations=sum(r.iterations for r in runs), lp_solves=sum(r.lp_solves for r in runs),
+                       simplex_iterations=sum(r.simplex_iterations for r in runs),
+                       highs_run_cpu_s=sum(r.highs_run_cpu_s for r in runs),
+                       wall_s=time.perf_counter() - t_start, cpu_s=time.process_time() - c_start)
+
+    def _solve_once(self, pb: MpcProblem, warm: Plan | None,
+                    previous_lp: dict[str, tuple[np.ndarray, np.ndarray]] | None) -> ScpResult:
+        """One SCP run from ``warm`` (``solve``)."""
         if not self.matches(pb):
             raise ValueError("problem structure differs from the one this solver was built for")
         o = self.opt
@@ -627,6 +690,7 @@ class ScpSolver:
         # another kind starts from it (no LP has been solved since, so the instance still holds it)
         last_basis: tuple | None = None
         carried = {k: self.layout.shift_basis(*v) for k, v in (previous_lp or {}).items()} if o.warm_basis else {}
+        drop_free = self.drops_free_rows and bool(carried)    # free rows left out (not at a cold decision)
         last_lp: dict[str, tuple[LpSolution, HighsLpArrays]] = {}   # last LP of each carried kind
         status = "max-iter"
         radius = o.radius_init
@@ -669,6 +733,8 @@ class ScpSolver:
                     col_pt = structural_point(self.layout, at, x, sd.delta_free_k)
                     act = self.layout.droppable_activity(lp, col_pt)   # slacks 0: a row's distance from its bounds
                     keep = self._near_rows(lp, act)
+                elif drop_free:                                 # every row with a finite bound
+                    keep = np.isfinite(lp.row_lower) | np.isfinite(lp.row_upper)
                 else:                                           # every row (rows by need off)
                     keep = np.ones(self.layout.n_rows, dtype=bool)
                 start, start_from = None, None
@@ -697,7 +763,8 @@ class ScpSolver:
                 hs.setOptionValue("simplex_strategy", 0)     # HiGHS's choice: primal from a primal-feasible start
             try:
                 res, keep, cols = self._solve_lp(hs, lp, keep, x, start, bounds_only=bounds_only,
-                                                 keep_duals=kind == "polish" and o.certificate)
+                                                 keep_duals=kind == "polish" and o.certificate,
+                                                 repaired=from_carried and self.repairs_basis)
             finally:
                 if choose:
                     hs.setOptionValue("simplex_strategy", 1)  # the dual simplex for every other LP of the kind
@@ -1025,8 +1092,40 @@ def mixing_sign(it: Iterate, sd: StaticData) -> np.ndarray:
     return np.where(t_ret - sd.t_out_c >= 0.0, 1.0, -1.0)
 
 
+@dataclass
+class HourBlocks:
+    """The supply-temperature blocks of one decision (``free_u_where_no_flow``): decision data, formed once per
+    decision (``hour_blocks``) instead of at every iterate; a block's steps and outdoor mean are formed the first
+    time the block has no flow (in winter most blocks always have flow)."""
+
+    block: np.ndarray                  # (H,) block number of every step
+    n_blocks: int
+    held: bool                         # block 0 is held at the previous decision's u
+    t_low_mean_c: float                # mean lower comfort bound of the rooms
+    t_out_c: np.ndarray                # (H,) outdoor temperature of the decision
+    _steps: dict[int, tuple[np.ndarray, np.ndarray, float]] = field(default_factory=dict)
+
+    def steps(self, b: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """Block ``b``'s steps, the grid points after them, and its mean outdoor temperature [degC]."""
+        got = self._steps.get(b)
+        if got is None:
+            ks = np.flatnonzero(self.block == b)
+            got = self._steps[b] = (ks, ks + 1, float(self.t_out_c[ks].mean()))
+        return got
+
+
+def hour_blocks(pb: MpcProblem, sd: StaticData) -> HourBlocks:
+    """The u blocks of ``pb`` (new_block with step 0 starting the first block)."""
+    nb = sd.new_block.copy()
+    held = not nb[0]
+    nb[0] = True
+    block = np.cumsum(nb) - 1
+    return HourBlocks(block=block, n_blocks=int(block[-1]) + 1, held=held, t_low_mean_c=float(np.mean(pb.t_low_c)),
+                      t_out_c=sd.t_out_c)
+
+
 def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.ndarray, s: np.ndarray,
-                         mp: IntervalMap, t_c: np.ndarray | None = None) -> np.ndarray:
+                         mp: IntervalMap, t_c: np.ndarray | None = None, blocks: HourBlocks | None = None) -> np.ndarray:
     """Re-seat u of every hour block without any flow where a flow would be useful (docs/mpc.md §3 step 2).
 
     Where V = 0 the value of u changes nothing, but it sets the LP's linearisation: the flow's
@@ -1039,18 +1138,13 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
     * otherwise (cooling): u = T_ex if the outdoor air is cooler than the rooms (free cooling), else u_min.
 
     ``t_c``: the room temperatures (n, H+1) of the plan if already simulated (u changes nothing
-    where there is no flow, so they are those of the returned plan too). Returns ``u`` itself
-    (the same object) when nothing is re-seated.
+    where there is no flow, so they are those of the returned plan too); ``blocks``: ``hour_blocks(pb, sd)``
+    if already formed (the same numbers). Returns ``u`` itself (the same object) when nothing is re-seated.
     """
+    hb = blocks if blocks is not None else hour_blocks(pb, sd)
     vt = np.asarray(v, float).sum(axis=0)
-    nb = sd.new_block.copy()
-    held = not nb[0]
-    nb[0] = True
-    block = np.cumsum(nb) - 1
-    n_blocks = int(block[-1]) + 1
-    flow_in_block = np.zeros(n_blocks, dtype=bool)
-    np.logical_or.at(flow_in_block, block, vt > 1e-9)
-    empty = [b for b in range(n_blocks) if not flow_in_block[b] and not (b == 0 and held)]
+    flow_in_block = np.bincount(hb.block, weights=vt > 1e-9, minlength=hb.n_blocks) > 0
+    empty = [b for b in np.flatnonzero(~flow_in_block).tolist() if not (b == 0 and hb.held)]
     if not empty:
         return u
     u = u.copy()
@@ -1058,12 +1152,10 @@ def free_u_where_no_flow(pb: MpcProblem, sd: StaticData, v: np.ndarray, u: np.nd
         t_c, _ = simulate(np.asarray(pb.t0_c, float), np.asarray(pb.delta0_k, float), None, u, s, sd.t_out_c, sd.occ,  # type: ignore[arg-type]  # flows come with `interval`
                           sd.params, n_sub=pb.n_sub, tau_s=pb.tau_s, single_region=pb.single_region, interval=mp)
     t = t_c
-    t_low = float(np.mean(pb.t_low_c))
     for b in empty:
-        ks = np.flatnonzero(block == b)
-        t_room = float(t[:, ks + 1].mean())
-        t_ex = float(sd.t_out_c[ks].mean())
-        if t_room < t_low:
+        ks, points, t_ex = hb.steps(b)
+        t_room = float(t[:, points].mean())
+        if t_room < hb.t_low_mean_c:
             val = pb.supply_temp_max_c
         elif t_ex < t_room:
             val = t_ex
