@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from thermalsim.control.mpc.problem import MpcProblem, Plan, StaticData, static_data
-from thermalsim.control.mpc.scp import ScpOptions, ScpSolver
+from thermalsim.control.mpc.scp import ScpOptions, ScpResult, ScpSolver
 
 REPO = Path(__file__).resolve().parents[2]
 INSTANCE_DIR = REPO / "tests" / "mpc" / "instances"
@@ -84,3 +85,52 @@ def tiled(pb: MpcProblem, n_rooms: int) -> MpcProblem:
     q.meta = {}
     q.validate()
     return q
+
+
+def next_problem(pb: MpcProblem, res: ScpResult) -> MpcProblem:
+    """The decision 10 min after ``pb`` under perfect prediction: the plan's state after one step
+    (integrated room temperature and occupied-region offset), the forecasts moved one step (the
+    last repeated), the supply temperature held if the next decision is not on the hour - what the
+    LP-level tests need to carry a basis from one decision to the next."""
+    q = copy.deepcopy(pb)
+    ev = res.evaluation
+    q.t0_c = [float(x) for x in ev.t_c[:, 1]]
+    q.delta0_k = [float(x) for x in ev.delta_k[:, 1]]
+    q.t_out_c = list(pb.t_out_c[1:]) + [pb.t_out_c[-1]]
+    q.occupancy = [list(o[1:]) + [o[-1]] for o in pb.occupancy]
+    q.u_phase_steps = (pb.u_phase_steps + 1) % pb.u_period_steps
+    q.u_hold_c = float(res.plan.supply_temp_c[0]) if q.u_phase_steps != 0 else None
+    return q
+
+
+def lp_optimum(solver: ScpSolver, lp: Any, basis: tuple[Any, Any] | None = None,
+               simplex_strategy: int | None = None) -> float:
+    """The optimal objective value of the whole LP ``lp`` (an assembled ``HighsLpArrays``, every
+    row; the LP's own units, docs/mpc.md §1) solved by a fresh HiGHS instance of ``solver``, from
+    ``basis`` (column and row status codes) or from scratch (``None``); asserts HiGHS reports
+    optimal - the reference the LP-level tests compare a reduced or warm-started LP against."""
+    import highspy
+
+    hs = solver._new_highs()
+    if simplex_strategy is not None:
+        hs.setOptionValue("simplex_strategy", simplex_strategy)
+    lay = solver.layout
+    hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
+                 lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
+    if basis is not None:
+        hs.setBasis(solver._basis(*basis))
+    hs.run()
+    assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal, hs.getModelStatus()
+    return float(hs.getInfo().objective_function_value)
+
+
+def next_decision_started(solver: ScpSolver, pb: MpcProblem, res: ScpResult
+                          ) -> tuple[MpcProblem, StaticData, Plan]:
+    """The decision after ``pb`` (``next_problem``) at its start point, warm from ``res``'s plan
+    shifted as the controller shifts it: (problem, static data, start iterate) - where the tests of
+    carried bases (``res.lp_points``) assemble the next decision's LPs."""
+    from thermalsim.control.mpc.controller import shift_plan
+
+    nxt = next_problem(pb, res)
+    sd = static_data(nxt)
+    return nxt, sd, solver._start(nxt, sd, shift_plan(res.plan))

@@ -4,16 +4,13 @@ one, whose LP solved from the repaired shifted basis reaches the optimum of the 
 scratch, with one basic variable per row and no fixed column basic."""
 from __future__ import annotations
 
-import copy
 
-import highspy
 import numpy as np
 import pytest
 
-from mpc_harness import load_instance, started_solver
+from mpc_harness import load_instance, lp_optimum, next_decision_started, started_solver
 from thermalsim.control.mpc.controller import shift_plan
 from thermalsim.control.mpc.lp import LpLayout
-from thermalsim.control.mpc.problem import MpcProblem, static_data
 from thermalsim.control.mpc.scp import ScpOptions, ScpSolver
 
 
@@ -94,34 +91,6 @@ def test_a_surplus_of_basic_variables_is_removed_at_the_horizon_end() -> None:
     assert c[v_last] == 0                              # the latest basic column with a finite bound
 
 
-def _next_problem(pb: MpcProblem, res) -> MpcProblem:
-    """The decision 10 min later under perfect prediction: the plan's state after one step, the
-    forecasts moved one step (the last repeated), the supply temperature held if not on the hour."""
-    q = copy.deepcopy(pb)
-    ev = res.evaluation
-    q.t0_c = [float(x) for x in ev.t_c[:, 1]]
-    q.delta0_k = [float(x) for x in ev.delta_k[:, 1]]
-    q.t_out_c = list(pb.t_out_c[1:]) + [pb.t_out_c[-1]]
-    q.occupancy = [list(o[1:]) + [o[-1]] for o in pb.occupancy]
-    q.u_phase_steps = (pb.u_phase_steps + 1) % pb.u_period_steps
-    q.u_hold_c = float(res.plan.supply_temp_c[0]) if q.u_phase_steps != 0 else None
-    return q
-
-
-def _optimum_from(solver: ScpSolver, lp, basis, simplex_strategy: int | None = None) -> float:  # noqa: ANN001
-    """The optimal objective value of ``lp`` (the LP's own units, docs/mpc.md §1) solved by a fresh HiGHS
-    instance of ``solver``, from ``basis`` (column and row status codes) or from scratch (``None``)."""
-    hs = solver._new_highs()
-    if simplex_strategy is not None:
-        hs.setOptionValue("simplex_strategy", simplex_strategy)
-    lay = solver.layout
-    hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
-                 lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
-    if basis is not None:
-        hs.setBasis(solver._basis(*basis))
-    hs.run()
-    assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
-    return float(hs.getInfo().objective_function_value)
 
 
 @pytest.mark.parametrize("name,mode", [("winter-sa-0900-morning", "robust"), ("winter-sa-1700-afternoon", "robust"),
@@ -132,9 +101,7 @@ def test_the_next_decision_solves_from_the_repaired_shifted_basis_to_the_lp_opti
         pb.occupant_heat_comfort = mode
     solver = ScpSolver(pb, ScpOptions(repair_basis="always"))
     res = solver.solve(pb, warm)
-    nxt = _next_problem(pb, res)
-    sd = static_data(nxt)
-    it = solver._start(nxt, sd, shift_plan(res.plan))
+    nxt, sd, it = next_decision_started(solver, pb, res)
     lay = solver.layout
     for kind, radius in (("polish", None), ("tr", 0.125)):
         if kind not in res.lp_points:
@@ -143,7 +110,7 @@ def test_the_next_decision_solves_from_the_repaired_shifted_basis_to_the_lp_opti
         col, row = lay.repair_basis(lp, *lay.shift_basis(*res.lp_points[kind]))
         assert _n_basic(col, row) == lay.n_rows
         assert not np.any((col == 1) & (lp.col_lower == lp.col_upper))
-        values = [_optimum_from(solver, lp, start) for start in ((col, row), None)]
+        values = [lp_optimum(solver, lp, start) for start in ((col, row), None)]
         assert values[0] == pytest.approx(values[1], rel=1e-9, abs=1e-9)
 
 
@@ -156,13 +123,11 @@ def test_the_first_trust_region_lp_reaches_the_same_optimum_by_either_simplex(na
     pb.occupant_heat_comfort = "robust"
     solver = ScpSolver(pb)
     res = solver.solve(pb, warm)
-    nxt = _next_problem(pb, res)
-    sd = static_data(nxt)
-    it = solver._start(nxt, sd, shift_plan(res.plan))
+    nxt, sd, it = next_decision_started(solver, pb, res)
     lay = solver.layout
     lp = lay.assemble(solver.numbers(nxt, sd, it, 0.125))
     start = lay.repair_basis(lp, *lay.shift_basis(*res.lp_points["tr"]))
-    values = {(strategy, basis is None): _optimum_from(solver, lp, basis, strategy)
+    values = {(strategy, basis is None): lp_optimum(solver, lp, basis, strategy)
               for strategy, basis in ((0, start), (1, start), (1, None))}
     scratch = values[(1, True)]
     assert values[(0, False)] == pytest.approx(scratch, rel=1e-9, abs=1e-9)

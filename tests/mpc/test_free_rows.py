@@ -4,47 +4,20 @@ of the full LP, the duals and statuses come back in the full LP's order, and the
 decision started from the previous decision's bases, where the SPOT fan is in the LP (the default)."""
 from __future__ import annotations
 
-import copy
 
-import highspy
 import numpy as np
 import pytest
 
-from mpc_harness import load_instance, started_solver
+from mpc_harness import load_instance, lp_optimum, next_decision_started, next_problem, started_solver
 from thermalsim.control.mpc.controller import shift_plan
-from thermalsim.control.mpc.problem import MpcProblem, static_data
+from thermalsim.control.mpc.problem import MpcProblem
 from thermalsim.control.mpc.scp import ScpOptions, ScpSolver
 
-
-def _full_optimum(solver: ScpSolver, lp, basis=None) -> float:  # noqa: ANN001 - HighsLpArrays, status codes
-    """Optimal value of the whole LP ``lp`` (every row) from scratch or from ``basis``, a fresh HiGHS instance."""
-    hs = solver._new_highs()
-    lay = solver.layout
-    hs.passModel(lay.n_cols, lay.n_rows, int(lp.a_index.size), 1, 1, lp.offset, lp.col_cost, lp.col_lower,
-                 lp.col_upper, lp.row_lower, lp.row_upper, lp.a_start, lp.a_index, lp.a_value, solver._continuous)
-    if basis is not None:
-        hs.setBasis(solver._basis(*basis))
-    hs.run()
-    assert hs.getModelStatus() == highspy.HighsModelStatus.kOptimal
-    return float(hs.getInfo().objective_function_value)
 
 
 def _free(lp) -> np.ndarray:  # noqa: ANN001 - HighsLpArrays
     return ~np.isfinite(lp.row_lower) & ~np.isfinite(lp.row_upper)
 
-
-def _next_problem(pb: MpcProblem, res) -> MpcProblem:  # noqa: ANN001 - ScpResult
-    """The decision 10 min later under perfect prediction (the plan's state after one step, forecasts moved
-    one step with the last repeated, u held if not on the hour), as in test_basis_repair.py."""
-    q = copy.deepcopy(pb)
-    ev = res.evaluation
-    q.t0_c = [float(x) for x in ev.t_c[:, 1]]
-    q.delta0_k = [float(x) for x in ev.delta_k[:, 1]]
-    q.t_out_c = list(pb.t_out_c[1:]) + [pb.t_out_c[-1]]
-    q.occupancy = [list(o[1:]) + [o[-1]] for o in pb.occupancy]
-    q.u_phase_steps = (pb.u_phase_steps + 1) % pb.u_period_steps
-    q.u_hold_c = float(res.plan.supply_temp_c[0]) if q.u_phase_steps != 0 else None
-    return q
 
 
 @pytest.mark.parametrize("name", ["summer-sa-1200-midday", "summer-sa-0700-before-arrival", "winter-sa-1700-afternoon",
@@ -59,7 +32,7 @@ def test_the_lp_without_its_free_rows_has_the_full_lp_optimum(name: str) -> None
         assert 0 < np.count_nonzero(~keep)                 # there are free rows to leave out (hold rows at least)
         res, keep_end, cols = solver._solve_lp(solver._new_highs(), lp, keep, x, None)
         assert res.ok and np.array_equal(keep_end, keep)   # no row comes back: a free row is never violated
-        assert res.objective == pytest.approx(_full_optimum(solver, lp), rel=1e-9, abs=1e-9)
+        assert res.objective == pytest.approx(lp_optimum(solver, lp), rel=1e-9, abs=1e-9)
         act = lay.activity(lp, res.col)                    # every row of the full LP holds at the solution
         assert max(np.max(lp.row_lower - act), np.max(act - lp.row_upper)) <= 1e-7
         assert np.array_equal(res.row_value, act)
@@ -77,9 +50,7 @@ def test_the_next_decision_without_free_rows_reaches_the_full_lp_optimum_from_th
     pb, warm = load_instance(name)
     solver = ScpSolver(pb)
     res = solver.solve(pb, warm)
-    nxt = _next_problem(pb, res)
-    sd = static_data(nxt)
-    it = solver._start(nxt, sd, shift_plan(res.plan))
+    nxt, sd, it = next_decision_started(solver, pb, res)
     lay = solver.layout
     for kind, radius in (("polish", None), ("tr", 0.125)):
         x = solver.numbers(nxt, sd, it, radius)
@@ -88,12 +59,12 @@ def test_the_next_decision_without_free_rows_reaches_the_full_lp_optimum_from_th
         hs = solver._new_highs()
         sol, keep_end, cols = solver._solve_lp(hs, lp, keep, x, lay.shift_basis(*res.lp_points[kind]))
         assert sol.ok
-        assert sol.objective == pytest.approx(_full_optimum(solver, lp), rel=1e-9, abs=1e-9)
+        assert sol.objective == pytest.approx(lp_optimum(solver, lp), rel=1e-9, abs=1e-9)
         col_status, row_status = solver._full_status(hs, lp, keep_end, cols, sol.col, sol.row_value)
         assert col_status.shape == (lay.n_cols,) and row_status.shape == (lay.n_rows,)
         assert np.all(row_status[~keep_end] == 1)          # a left-out free row is basic (its slack)
         # that basis is a valid start of the full LP: it reaches the same optimum
-        assert _full_optimum(solver, lp, (col_status, row_status)) == pytest.approx(sol.objective, rel=1e-9, abs=1e-9)
+        assert lp_optimum(solver, lp, (col_status, row_status)) == pytest.approx(sol.objective, rel=1e-9, abs=1e-9)
 
 
 def _rows_given(solver: ScpSolver, pb: MpcProblem, warm, previous_lp) -> list[int]:  # noqa: ANN001
@@ -125,7 +96,7 @@ def test_free_rows_are_left_out_only_at_carried_decisions_where_the_fan_is_in_th
             cold = _rows_given(solver, pb, warm, None)
             assert cold and set(cold) == {n_rows}          # a cold decision: every row (the recorded instances' path)
             first = solver.last                            # type: ignore[attr-defined]
-            carried = _rows_given(solver, _next_problem(pb, first), shift_plan(first.plan), first.lp_points)
+            carried = _rows_given(solver, next_problem(pb, first), shift_plan(first.plan), first.lp_points)
             assert carried
             assert all(n < n_rows for n in carried) if fewer else set(carried) == {n_rows}
     assert ScpOptions().drop_free_rows == "fan"
